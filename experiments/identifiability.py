@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import shutil
 import sys
@@ -44,11 +45,11 @@ def _parse(argv):
     ap.add_argument("--noise", type=float, default=0.5, help="measurement noise (deg, i.i.d.)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--record-every", type=int, default=5, help="loss time base (steps)")
-    ap.add_argument("--steps", type=int, default=300, help="gradient steps")
-    ap.add_argument("--lr", type=float, default=0.05)
-    ap.add_argument("--lr-decay", type=float, default=0.99)
-    ap.add_argument("--popsize", type=int, default=48)
-    ap.add_argument("--generations", type=int, default=120)
+    ap.add_argument("--steps", type=int, default=None, help="gradient steps (300; quick 25)")
+    ap.add_argument("--lr", type=float, default=None, help="Adam learning rate (0.05; quick 0.1)")
+    ap.add_argument("--lr-decay", type=float, default=None, help="per step (0.99; quick 0.9)")
+    ap.add_argument("--popsize", type=int, default=None, help="CMA-ES (48; quick 6)")
+    ap.add_argument("--generations", type=int, default=None, help="CMA-ES (120; quick 22)")
     ap.add_argument("--quick", action="store_true", help="CPU-sized smoke run")
     ap.add_argument("--x64", action="store_true", help="float64 (default float32)")
     ap.add_argument("--resume", action="store_true",
@@ -130,6 +131,9 @@ def main(argv=None) -> int:
 
     if a.x64:
         jax.config.update("jax_enable_x64", True)
+    cache = os.environ.get("MJX_RIDER_JAX_CACHE", str(Path.home() / ".cache" / "mjx_rider_jax"))
+    jax.config.update("jax_compilation_cache_dir", cache)  # as the CLI: reruns skip compiles
+    jax.config.update("jax_persistent_cache_min_compile_time_secs", 1.0)
     import numpy as np
 
     from mjx_rider import model as M
@@ -154,8 +158,11 @@ def main(argv=None) -> int:
     start = np.where(true == 0, 0.25 * (base_spec.lower + base_spec.upper), start)
     spec = ParamSpec(tuple(Free(e.name, e.lo, e.hi, float(x), e.spread, e.log)
                            for e, x in zip(base_spec.free, start, strict=True)), base=truth)
-    if a.quick:
-        a.steps, a.popsize, a.generations, a.lr, a.lr_decay = 25, 8, 14, 0.1, 0.9
+    sizes = (dict(steps=25, lr=0.1, lr_decay=0.9, popsize=6, generations=22) if a.quick else
+             dict(steps=300, lr=0.05, lr_decay=0.99, popsize=48, generations=120))
+    for k, v in sizes.items():
+        if getattr(a, k) is None:
+            setattr(a, k, v)
     device = str(jax.devices()[0])
     print(f"device {device}, dtype {jax.numpy.zeros(()).dtype}, {spec.dim} free parameters, "
           f"noise {a.noise} deg", flush=True)
@@ -210,17 +217,18 @@ def main(argv=None) -> int:
             rel = r.values[i] / true[i] - 1 if true[i] else float("nan")
             cells += [f"{r.values[i]:.4g}", f"{rel:+.1%}", f"{r.std[i]:.3g}"]
         rows.append("| " + " | ".join(cells) + " |")
+    def f3(x):
+        return "-" if x is None or not np.isfinite(x) else f"{x:.3f}"
+
     summ = ["| method | time (s) | loss (deg) | fit RMS (deg) | fit ISO | hold-out RMS (deg) | "
             "hold-out ISO | max rel. error |", "|---|---|---|---|---|---|---|---|"]
     for m in methods:
         r = results[m]["report"]
         fit_s, held = r.summary.get("fit", {}), r.summary.get("holdout", {})
         rel = np.abs(r.values / np.where(true == 0, np.nan, true) - 1)
-        summ.append(f"| {m} | {results[m]['elapsed_s']:.0f} | {r.loss:.3f} | "
-                    f"{fit_s.get('rms_deg', float('nan')):.3f} | "
-                    f"{fit_s.get('iso', float('nan')):.3f} | "
-                    f"{held.get('rms_deg', float('nan')):.3f} | "
-                    f"{held.get('iso', float('nan')):.3f} | {np.nanmax(rel):.1%} |")
+        summ.append(f"| {m} | {results[m]['elapsed_s']:.0f} | {f3(r.loss)} | "
+                    f"{f3(fit_s.get('rms_deg'))} | {f3(fit_s.get('iso'))} | "
+                    f"{f3(held.get('rms_deg'))} | {f3(held.get('iso'))} | {np.nanmax(rel):.1%} |")
     text = "\n".join([
         "# Identifiability of the controller parameters (synthetic trials)", "",
         f"Device {device}, {jax.numpy.zeros(()).dtype}, {platform.node()}; model "

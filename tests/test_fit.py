@@ -3,15 +3,21 @@
 Identifiability (the issue's requirement): a trial synthesised by the simulator with known gains
 and delay plus 0.5 deg Gaussian noise is fitted from a start 25-35 % away from the truth, and the
 fitted parameters must come back within 10 % with an RMS at the noise level. The case is sized
-for a 2-core CPU: a 1 g forward sled step (the head extends, the flexors answer) of 0.6 s after
+for a 2-core CPU: a 1 g forward sled step (the head extends, the flexors answer) of 0.5 s after
 a 0.3 s lead-in, the flexor kp, ki and the neural delay free. Its information matrix (J^T J /
 sigma^2, central differences of the rollouts at the truth, 2 ms samples) predicts standard
-errors of about 1-2 % for the three, so 10 % is > 5 sigma.
+errors of about 1.2, 2.3 and 1.4 % for the three, so 10 % is > 4 sigma.
 
-Timings on 2 shared CPU cores, float64: one rollout of the 900-step trial 3-6 s, a gradient step
-(forward + reverse) about as much, compiling the gradient 2-3 min (the persistent compilation
-cache, tests/conftest.py, makes later runs skip it). CMA-ES needs ~100 rollouts, so it is
-marked slow; the gradient fit stays in the default suite.
+The delay sits on the 1 ms step grid (truth 30 ms, start 40 ms) on purpose: the delay line
+interpolates linearly between steps and the PID differentiates 1-step differences, so the outputs
+zigzag in the delay with period dt (the RMS of this trial is 0.52 deg at 29, 30 and 31 ms but 0.61
+at 29.5 and 30.5 ms): sub-step delays are a model artefact, not something to identify.
+
+Measured on 2 shared CPU cores, float64: one rollout of the 800-step trial 2-3 s, one gradient
+step (forward + reverse) ~4 s, compiling the gradient ~2 min (the persistent compilation cache,
+tests/conftest.py, skips it on later runs). Gradient test: 20 Adam steps, ~105 s warm, ~3-4 min
+cold. CMA-ES needs ~130 rollouts (popsize 6, 22 generations: ~6.5 min), so it is marked slow;
+the gradient fit stays in the default suite. The resume test uses a 0.3 s case (~75 s).
 """
 
 from __future__ import annotations

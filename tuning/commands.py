@@ -174,7 +174,9 @@ def _common(p: argparse.ArgumentParser) -> None:
 def add_subcommands(sub) -> None:
     """Register ``tune`` and ``fit`` on the CLI's subparsers."""
     t = sub.add_parser("tune", help="tune gains on scenarios (gradient | cmaes | zn), vs ZN",
-                       description=__doc__.splitlines()[0])
+                       description="Tune parameters on scenarios by gradient descent, CMA-ES or "
+                                   "Ziegler-Nichols; always compared with the ZN baseline and "
+                                   "the paper (comparison.md / .json).")
     t.add_argument("--method", choices=("gradient", "cmaes", "zn"), default="cmaes")
     t.add_argument("--scenarios", default="sled,circle,braking_0.4g",
                    help="comma-separated scenario names or CSV files")
@@ -254,6 +256,12 @@ def _scenarios(a, dt):
         s = sc.get(n, dt)
         if a.duration:
             s = s.truncated(a.duration)
+        rec_t = s.t[:: a.record_every][: s.steps // a.record_every]
+        if np.sum(rec_t >= a.t_from - 1e-9) < 2:
+            raise InputError(
+                f"scenario {n}: no samples in the objective's window (t >= {a.t_from:g} s; the "
+                f"scenario runs from {s.t[0]:g} to {s.t[-1]:.3g} s, lead-in included): raise "
+                "--duration or lower --t-from")
         out.append(s)
     return names, out
 

@@ -29,8 +29,8 @@ Uncertainty:
 
 * ``gradient``: Gauss-Newton curvature of the least-squares tracking loss at the optimum,
   ``H = (2/N) J^T J`` with ``J`` the Jacobian of the N pooled residuals (all fit trials and
-  measured channels) by central differences of the rollouts, given to
-  :func:`tuning.gradient.curvature_uncertainty` as the local quadratic model of the mean
+  measured channels) by central secants of the rollouts (``_curvature`` says why not tangents),
+  given to :func:`tuning.gradient.curvature_uncertainty` as the local quadratic model of the mean
   squared error, i.e. ``cov(z) = s^2 (J^T J)^-1`` with ``s^2 = sum r^2 / (N - dim)``. It assumes
   independent residuals of one common variance; measured signals sampled faster than their
   noise decorrelates make it too small.
@@ -425,21 +425,32 @@ def delta_method(spec: ParamSpec, z, cov_z) -> tuple[np.ndarray, np.ndarray, np.
 def _curvature(spec, z, r0, model, settings, prepared, batched, dtype, pad_to):
     """Gauss-Newton curvature of the pooled mean squared error (module docstring).
 
-    ``r0``: the residuals at ``z``; the Jacobian by forward differences (``dim`` rollouts of the
-    fit trials, step 1e-3 in z in float64, 1e-2 in float32).
+    ``r0``: the residuals at ``z``. The Jacobian is a central secant, ``+-0.01`` in z, and for
+    ``delay`` at least ``+-dt`` in seconds: the delay line interpolates linearly between steps,
+    and with the PID's derivative on 1-step differences the outputs zigzag in the delay with
+    period ``dt`` (measured: the 0.5 s sled trial's RMS 0.52 deg at 29, 30, 31 ms, 0.61 at 29.5
+    and 30.5 ms), so a tangent there measures the zigzag, not the information in the data.
     """
     from tuning.gradient import curvature_uncertainty
 
     z = np.asarray(z, np.float64)
-    h = 1e-3 if np.dtype(dtype) == np.float64 else 1e-2
     scen = [pt.scenario for pt in prepared]
+    dvdz = np.diag(np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(
+        jnp.asarray(z, dtype)), np.float64))
+    h = np.full(spec.dim, 1e-2)
+    for j, name in enumerate(spec.names):
+        if name == "delay" and dvdz[j] > 0:
+            h[j] = max(h[j], model.dt / dvdz[j])
+
+    def res(zz):
+        p = spec.to_params(jnp.asarray(zz, dtype))
+        return _residuals(prepared, simulate_scenarios(model, settings, scen, p, batched, pad_to))
+
     cols = []
     for j in range(spec.dim):
-        zz = z.copy()
-        zz[j] += h
-        p = spec.to_params(jnp.asarray(zz, dtype))
-        r = _residuals(prepared, simulate_scenarios(model, settings, scen, p, batched, pad_to))
-        cols.append((r - r0) / h)
+        e = np.zeros(spec.dim)
+        e[j] = h[j]
+        cols.append((res(z + e) - res(z - e)) / (2 * h[j]))
     J = np.stack(cols, 1)
     N = r0.size
     H = jnp.asarray(2.0 / N * J.T @ J)
@@ -597,7 +608,10 @@ def plot_trial(path: Path, pt: PreparedTrial, comp: np.ndarray, role: str, rms: 
                              squeeze=False)
     for ax, i in zip(axes[:, 0], used, strict=True):
         c = CHANNELS[i]
-        ax.plot(pt.t, pt.measured[:, i], ".", ms=3, color="0.35", label="measured")
+        raw = pt.trial.measured.get(MEASURED_COLUMNS[i])
+        if raw is not None and len(raw) > len(pt.t):
+            ax.plot(pt.trial.t, raw, "-", lw=0.5, color="0.75", label="measured (raw)")
+        ax.plot(pt.t, pt.measured[:, i], ".", ms=3, color="0.35", label="measured (fitted)")
         ax.plot(pt.t, comp[:, i], "-", color="C0", label="simulated")
         ax.set_ylabel(f"head {c} (deg)\n{'+ flexion' if c == 'pitch' else '+ right'}")
         ax.set_title(f"RMS {rms[c]:.3g} deg, ISO/TS 18571 {iso[c]:.3f}", fontsize=9)
