@@ -1,7 +1,7 @@
 """Identifiability study: can the fit recover known gains, delay and activation dynamics?
 
     python experiments/identifiability.py [--out experiments/results] [--methods gradient,cmaes]
-        [--noise 0.5] [--seed 0] [--quick] [--x64]
+        [--case full|one|quick] [--noise 0.5] [--seed 0] [--x64]
 
 Synthetic trials are made by the simulator with known parameters (``tuning.fit.synthesize_trial``)
 plus Gaussian noise, then fitted by both methods from a start away from the truth (every free
@@ -14,10 +14,17 @@ nine PID gains of the paper's three loops, the neural delay and the activation /
 time constants (12 parameters). The information matrix (Gauss-Newton, at the truth) is printed
 too: its standard errors say which parameters the data can pin down at all.
 
-Sized for a GPU (populations and trials batched in one call each); ``--quick`` runs a CPU-sized
-version (3 free parameters, one trial, few iterations) as a smoke test. Writes
-``identifiability.md`` and ``identifiability.json`` into ``--out`` (and the fits' run folders
-under ``--out/identifiability_runs``). Not run in CI.
+Cases (``--case``):
+
+* ``full`` (default): the four trials and 12 free parameters above; sized for a GPU
+  (populations and trials batched in one call each).
+* ``one``: ONE trial (the 1 g sled step, 1 s), free the flexor loop's kp, ki, kd and the delay:
+  the GPU timing case of a single-trial fit (wall time with compile).
+* ``quick``: a CPU-sized smoke run (0.6 s sled, flexor kp, ki and delay, few iterations);
+  ``--quick`` is short for it.
+
+Writes ``identifiability_<case>.md`` and ``identifiability_<case>.json`` into ``--out`` (and the
+fits' run folders under ``--out/identifiability_runs_<case>``). Not run in CI.
 """
 
 from __future__ import annotations
@@ -32,6 +39,13 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
+CASES = ("full", "one", "quick")
+# default budgets per case (each overridable on the command line)
+SIZES = {
+    "full": dict(steps=300, lr=0.05, lr_decay=0.99, popsize=48, generations=120),
+    "one": dict(steps=150, lr=0.05, lr_decay=0.98, popsize=24, generations=50),
+    "quick": dict(steps=25, lr=0.1, lr_decay=0.9, popsize=6, generations=22),
+}
 try:
     import tuning  # noqa: F401
 except ImportError:  # not installed: run from a checkout
@@ -41,20 +55,24 @@ except ImportError:  # not installed: run from a checkout
 def _parse(argv):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(HERE / "results"))
-    ap.add_argument("--methods", default="gradient,cmaes")
+    ap.add_argument("--methods", default="cmaes,gradient")
     ap.add_argument("--noise", type=float, default=0.5, help="measurement noise (deg, i.i.d.)")
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--record-every", type=int, default=5, help="loss time base (steps)")
-    ap.add_argument("--steps", type=int, default=None, help="gradient steps (300; quick 25)")
-    ap.add_argument("--lr", type=float, default=None, help="Adam learning rate (0.05; quick 0.1)")
-    ap.add_argument("--lr-decay", type=float, default=None, help="per step (0.99; quick 0.9)")
-    ap.add_argument("--popsize", type=int, default=None, help="CMA-ES (48; quick 6)")
-    ap.add_argument("--generations", type=int, default=None, help="CMA-ES (120; quick 22)")
-    ap.add_argument("--quick", action="store_true", help="CPU-sized smoke run")
+    ap.add_argument("--steps", type=int, default=None, help="gradient steps (SIZES)")
+    ap.add_argument("--lr", type=float, default=None, help="Adam learning rate (SIZES)")
+    ap.add_argument("--lr-decay", type=float, default=None, help="lr factor per step (SIZES)")
+    ap.add_argument("--popsize", type=int, default=None, help="CMA-ES population (SIZES)")
+    ap.add_argument("--generations", type=int, default=None, help="CMA-ES generations (SIZES)")
+    ap.add_argument("--case", choices=CASES, default="full", help="see the module docstring")
+    ap.add_argument("--quick", action="store_true", help="same as --case quick")
     ap.add_argument("--x64", action="store_true", help="float64 (default float32)")
     ap.add_argument("--resume", action="store_true",
-                    help="continue the fits in --out/identifiability_runs (default: start over)")
-    return ap.parse_args(argv)
+                    help="continue the fits in --out/identifiability_runs_<case> (default: fresh)")
+    a = ap.parse_args(argv)
+    if a.quick:
+        a.case = "quick"
+    return a
 
 
 def truth_params():
@@ -63,12 +81,15 @@ def truth_params():
     return P.default_params(delay=0.03, tau_act=0.01, tau_deact=0.04)
 
 
-def free_entries(quick: bool):
+def free_entries(case: str):
     from tuning.spec import KD_BOUNDS, KI_BOUNDS, KP_BOUNDS, Free
 
-    if quick:
+    if case == "quick":
         return (Free("flexor.kp", *KP_BOUNDS, log=True), Free("flexor.ki", *KI_BOUNDS),
                 Free("delay", 0.0, 0.12))
+    if case == "one":
+        return (Free("flexor.kp", *KP_BOUNDS, log=True), Free("flexor.ki", *KI_BOUNDS),
+                Free("flexor.kd", *KD_BOUNDS), Free("delay", 0.0, 0.12))
     out = []
     for loop in ("flexor", "extensor", "roll"):
         out += [Free(f"{loop}.kp", *KP_BOUNDS, log=True), Free(f"{loop}.ki", *KI_BOUNDS),
@@ -77,13 +98,16 @@ def free_entries(quick: bool):
             Free("tau_deact", 0.01, 0.2, log=True))
 
 
-def scenarios(dt: float, quick: bool):
+def scenarios(dt: float, case: str):
     """(name, scenario, channels, role) of the synthetic trials."""
     from mjx_rider import scenarios as S
 
     lead = 0.5
-    if quick:
+    if case == "quick":
         return [("sled_1g", S.sled(dt, lead_in=0.3, accel_g=1.0, t_acc=0.6, t_cruise=0,
+                                   t_brake=0), ("pitch",), "fit")]
+    if case == "one":
+        return [("sled_1g", S.sled(dt, lead_in=lead, accel_g=1.0, t_acc=1.0, t_cruise=0,
                                    t_brake=0), ("pitch",), "fit")]
     return [
         ("sled_1g", S.sled(dt, lead_in=lead, accel_g=1.0, t_acc=1.0, t_cruise=0, t_brake=0),
@@ -97,7 +121,7 @@ def scenarios(dt: float, quick: bool):
     ]
 
 
-def information_std(model, spec, truth, prepared, settings, noise):
+def information_std(model, spec, truth, prepared, settings, noise, pad_to=None):
     """Standard errors of the free values at the truth from J^T J / noise^2 (Gauss-Newton)."""
     import jax
     import jax.numpy as jnp
@@ -111,7 +135,8 @@ def information_std(model, spec, truth, prepared, settings, noise):
 
     def res(zz):
         p = spec.to_params(jnp.asarray(zz, jnp.zeros(()).dtype))
-        return F._residuals(prepared, F.simulate_scenarios(model, settings, scen, p))
+        return F._residuals(prepared, F.simulate_scenarios(model, settings, scen, p,
+                                                           pad_to=pad_to))
 
     cols = []
     for j in range(spec.dim):
@@ -143,14 +168,14 @@ def main(argv=None) -> int:
     from tuning.spec import Free, ParamSpec
 
     out = Path(a.out)
-    runs = out / "identifiability_runs"
+    runs = out / f"identifiability_runs_{a.case}"
     trials_dir = runs / "trials"
     trials_dir.mkdir(parents=True, exist_ok=True)
     methods = [m.strip() for m in a.methods.split(",") if m.strip()]
     model = M.load("rider")
     settings = R.Settings(record_every=a.record_every)
     truth = truth_params()
-    entries = free_entries(a.quick)
+    entries = free_entries(a.case)
     base_spec = ParamSpec(entries, base=truth)
     true = np.asarray(base_spec.values(truth), np.float64)
     start = np.clip(true * np.where(np.arange(len(true)) % 2 == 0, 1.3, 0.7),
@@ -158,9 +183,7 @@ def main(argv=None) -> int:
     start = np.where(true == 0, 0.25 * (base_spec.lower + base_spec.upper), start)
     spec = ParamSpec(tuple(Free(e.name, e.lo, e.hi, float(x), e.spread, e.log)
                            for e, x in zip(base_spec.free, start, strict=True)), base=truth)
-    sizes = (dict(steps=25, lr=0.1, lr_decay=0.9, popsize=6, generations=22) if a.quick else
-             dict(steps=300, lr=0.05, lr_decay=0.99, popsize=48, generations=120))
-    for k, v in sizes.items():
+    for k, v in SIZES[a.case].items():
         if getattr(a, k) is None:
             setattr(a, k, v)
     device = str(jax.devices()[0])
@@ -169,10 +192,12 @@ def main(argv=None) -> int:
 
     t0 = time.perf_counter()
     trials, lead_ins, roles = [], {}, {}
-    for i, (name, scen, chans, role) in enumerate(scenarios(model.dt, a.quick)):
+    cases = scenarios(model.dt, a.case)
+    n_steps = max(c[1].steps for c in cases)  # one compiled shape for every synthesis
+    for i, (name, scen, chans, role) in enumerate(cases):
         tr = F.synthesize_trial(model, truth, scen, a.noise, seed=a.seed + i,
                                 path=trials_dir / f"{name}.csv", settings=settings,
-                                channels=chans)
+                                channels=chans, pad_to=n_steps)
         trials.append(tr)
         lead_ins[name] = float(tr.meta["lead_in_s"])
         roles[name] = role
@@ -186,10 +211,69 @@ def main(argv=None) -> int:
     prepared = [F.prepare_trial(model, t, settings, lead_in) for t in trials
                 if t.name in fit_names]
     t0 = time.perf_counter()
-    info_std = information_std(model, base_spec, truth, prepared, settings, a.noise)
+    # padded as fit_trials pads its curvature rollouts (all trials' longest): shared compile
+    pad_all = max(F.prepare_trial(model, t, settings, lead_in).scenario.steps for t in trials)
+    info_std = information_std(model, base_spec, truth, prepared, settings, a.noise, pad_all)
     t_info = time.perf_counter() - t0
     print("information-matrix standard errors at the truth:",
           dict(zip(spec.names, np.round(info_std, 5))), flush=True)
+
+    def write_report(results):
+        rows = ["| parameter | true | start | info. std | " + " | ".join(
+            f"{m} fitted | {m} rel. err | {m} std" for m in results) + " |",
+            "|---|---|---|---|" + "---|---|---|" * len(results)]
+        for i, n in enumerate(spec.names):
+            cells = [n, f"{true[i]:.4g}", f"{start[i]:.4g}", f"{info_std[i]:.3g}"]
+            for m in results:
+                r = results[m]["report"]
+                rel = r.values[i] / true[i] - 1 if true[i] else float("nan")
+                cells += [f"{r.values[i]:.4g}", f"{rel:+.1%}", f"{r.std[i]:.3g}"]
+            rows.append("| " + " | ".join(cells) + " |")
+
+        def f3(x):
+            return "-" if x is None or not np.isfinite(x) else f"{x:.3f}"
+
+        summ = ["| method | wall (s) | search (s) | loss (deg) | fit RMS (deg) | fit ISO | "
+                "hold-out RMS (deg) | hold-out ISO | max rel. error |",
+                "|---|---|---|---|---|---|---|---|---|"]
+        for m in results:
+            r = results[m]["report"]
+            fit_s, held = r.summary.get("fit", {}), r.summary.get("holdout", {})
+            rel = np.abs(r.values / np.where(true == 0, np.nan, true) - 1)
+            summ.append(f"| {m} | {results[m]['elapsed_s']:.0f} | "
+                        f"{r.timings.get('search_s', float('nan')):.0f} | {f3(r.loss)} | "
+                        f"{f3(fit_s.get('rms_deg'))} | {f3(fit_s.get('iso'))} | "
+                        f"{f3(held.get('rms_deg'))} | {f3(held.get('iso'))} | "
+                        f"{np.nanmax(rel):.1%} |")
+        text = "\n".join([
+            "# Identifiability of the controller parameters (synthetic trials)", "",
+            f"Device {device}, {jax.numpy.zeros(()).dtype}, {platform.node()}; model "
+            f"{model.path.name}, dt {model.dt:g} s, loss time base "
+            f"{a.record_every * model.dt:g} s; noise {a.noise} deg i.i.d.; lead-in {lead_in:g} s; "
+            f"fit trials {fit_names}, held out {holdout}. Synthesis {t_synth:.0f} s, information "
+            f"matrix {t_info:.0f} s. 'wall': the whole fit_trials call, compiles included (fresh "
+            "process; cold unless the compilation cache held them); 'search': its optimiser "
+            "loop.", "",
+            "Truth: `default_params(delay=0.03, tau_act=0.01, tau_deact=0.04)`; start: each free "
+            "value x1.3 / x0.7 alternately (clipped into the bounds). 'info. std': standard error "
+            "from the Gauss-Newton information matrix at the truth (what the data can resolve); "
+            "'std': the uncertainty the method reports (gradient: curvature at its optimum; "
+            "cmaes: final search spread).", "",
+            *rows, "", *summ, "",
+            f"Settings: gradient {a.steps} Adam steps, lr {a.lr} x {a.lr_decay}^k; cmaes "
+            f"popsize {a.popsize}, {a.generations} generations, sigma0 0.3. Command: "
+            f"`python experiments/identifiability.py {' '.join(sys.argv[1:])}`.", "",
+        ])
+        out.mkdir(parents=True, exist_ok=True)
+        (out / f"identifiability_{a.case}.md").write_text(text)
+        (out / f"identifiability_{a.case}.json").write_text(json.dumps(F._finite_or_none({
+            "device": device, "names": list(spec.names), "true": true.tolist(),
+            "start": start.tolist(), "information_std": info_std.tolist(),
+            "methods": {m: {"elapsed_s": v["elapsed_s"], **v["report"].to_dict()}
+                        for m, v in results.items()},
+            "params_true": P.to_dict(truth),
+        }), indent=1, allow_nan=False) + "\n")
+        return text
 
     results = {}
     for method in methods:
@@ -206,53 +290,8 @@ def main(argv=None) -> int:
         elapsed = time.perf_counter() - t0
         results[method] = {"report": rep, "elapsed_s": elapsed}
         print(rep.table(), flush=True)
+        text = write_report(results)  # after each method: a later one may be cut off
 
-    rows = ["| parameter | true | start | info. std | " + " | ".join(
-        f"{m} fitted | {m} rel. err | {m} std" for m in methods) + " |",
-        "|---|---|---|---|" + "---|---|---|" * len(methods)]
-    for i, n in enumerate(spec.names):
-        cells = [n, f"{true[i]:.4g}", f"{start[i]:.4g}", f"{info_std[i]:.3g}"]
-        for m in methods:
-            r = results[m]["report"]
-            rel = r.values[i] / true[i] - 1 if true[i] else float("nan")
-            cells += [f"{r.values[i]:.4g}", f"{rel:+.1%}", f"{r.std[i]:.3g}"]
-        rows.append("| " + " | ".join(cells) + " |")
-    def f3(x):
-        return "-" if x is None or not np.isfinite(x) else f"{x:.3f}"
-
-    summ = ["| method | time (s) | loss (deg) | fit RMS (deg) | fit ISO | hold-out RMS (deg) | "
-            "hold-out ISO | max rel. error |", "|---|---|---|---|---|---|---|---|"]
-    for m in methods:
-        r = results[m]["report"]
-        fit_s, held = r.summary.get("fit", {}), r.summary.get("holdout", {})
-        rel = np.abs(r.values / np.where(true == 0, np.nan, true) - 1)
-        summ.append(f"| {m} | {results[m]['elapsed_s']:.0f} | {f3(r.loss)} | "
-                    f"{f3(fit_s.get('rms_deg'))} | {f3(fit_s.get('iso'))} | "
-                    f"{f3(held.get('rms_deg'))} | {f3(held.get('iso'))} | {np.nanmax(rel):.1%} |")
-    text = "\n".join([
-        "# Identifiability of the controller parameters (synthetic trials)", "",
-        f"Device {device}, {jax.numpy.zeros(()).dtype}, {platform.node()}; model "
-        f"{model.path.name}, dt {model.dt:g} s, loss time base {a.record_every * model.dt:g} s; "
-        f"noise {a.noise} deg i.i.d.; lead-in {lead_in:g} s; fit trials {fit_names}, held out "
-        f"{holdout}. Synthesis {t_synth:.0f} s, information matrix {t_info:.0f} s.", "",
-        "Truth: `default_params(delay=0.03, tau_act=0.01, tau_deact=0.04)`; start: each free "
-        "value x1.3 / x0.7 alternately (clipped into the bounds). 'info. std': standard error "
-        "from the Gauss-Newton information matrix at the truth (what the data can resolve); "
-        "'std': the uncertainty the method reports (gradient: curvature at its optimum; cmaes: "
-        "final search spread).", "",
-        *rows, "", *summ, "",
-        f"Settings: gradient {a.steps} Adam steps, lr {a.lr} x {a.lr_decay}^k; cmaes popsize "
-        f"{a.popsize}, {a.generations} generations, sigma0 0.3.", "",
-    ])
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "identifiability.md").write_text(text)
-    (out / "identifiability.json").write_text(json.dumps(F._finite_or_none({
-        "device": device, "names": list(spec.names), "true": true.tolist(),
-        "start": start.tolist(), "information_std": info_std.tolist(),
-        "methods": {m: {"elapsed_s": v["elapsed_s"], **v["report"].to_dict()}
-                    for m, v in results.items()},
-        "params_true": P.to_dict(truth),
-    }), indent=1, allow_nan=False) + "\n")
     print(text)
     return 0
 

@@ -46,6 +46,29 @@ def run_pair(model, sc, p, cfg):
     return t, act, pas
 
 
+def save_figure(path, title, ylabel, lines, size=(7, 3.5), zero_line=False, legend=None):
+    """One figure against time (s), written to ``path`` (PNG, 110 dpi).
+
+    ``lines``: ``(x, y, style, label)`` per curve, in drawing order; ``style`` "" is matplotlib's
+    default, ``label`` None leaves the curve out of the legend. ``zero_line`` draws a thin black
+    line at 0; ``legend`` is the keywords of ``plt.legend`` (None: no legend).
+    """
+    plt.figure(figsize=size)
+    for x, y, style, label in lines:
+        args = (x, y, style) if style else (x, y)
+        plt.plot(*args, **({} if label is None else {"label": label}))
+    if zero_line:
+        plt.axhline(0, color="k", lw=0.5)
+    plt.xlabel("time (s)")
+    plt.ylabel(ylabel)
+    if legend is not None:
+        plt.legend(**legend)
+    plt.title(title)
+    plt.tight_layout()
+    plt.savefig(path, dpi=110)
+    plt.close()
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default="experiments/results/paper")
@@ -62,40 +85,35 @@ def main(argv=None):
     # --- sled: figures 5, 7, 8
     sc = S.get("sled", model.dt)
     t, act, pas = run_pair(model, sc, p, cfg)
-    ts = sc.t
-    plt.figure(figsize=(6, 3))
-    plt.plot(ts, sc.veh_acc[:, 0])
-    plt.xlabel("time (s)")
-    plt.ylabel("acceleration (m/s^2)")
-    plt.title("Fig. 5: sled acceleration")
-    plt.tight_layout()
-    plt.savefig(out / "fig05_sled_acceleration.png", dpi=110)
-    plt.close()
-    plt.figure(figsize=(7, 3.5))
-    plt.plot(t, np.asarray(act.out.head)[:, 0], label="active")
-    plt.plot(t, np.asarray(pas.out.head)[:, 0], "--", label="passive")
-    plt.plot(t, np.asarray(act.out.t1)[:, 0], ":", label="T1 (active)")
-    plt.axhline(0, color="k", lw=0.5)
-    plt.xlabel("time (s)")
-    plt.ylabel("head pitch (deg, + flexion)")
-    plt.legend()
-    plt.title("Fig. 7: head pitch, sled")
-    plt.tight_layout()
-    plt.savefig(out / "fig07_sled_pitch.png", dpi=110)
-    plt.close()
-    plt.figure(figsize=(7, 3.5))
-    for i, g in enumerate(GROUPS):
-        plt.plot(t, np.asarray(act.out.activation)[:, i], label=g)
-    plt.xlabel("time (s)")
-    plt.ylabel("activation")
-    plt.legend(ncol=3, fontsize=8)
-    plt.title("Fig. 8: muscle activation, sled")
-    plt.tight_layout()
-    plt.savefig(out / "fig08_sled_activation.png", dpi=110)
-    plt.close()
-    ev = t >= 0
     hp_a, hp_p = np.asarray(act.out.head)[:, 0], np.asarray(pas.out.head)[:, 0]
     a_g = np.asarray(act.out.activation)
+    save_figure(
+        out / "fig05_sled_acceleration.png",
+        "Fig. 5: sled acceleration",
+        "acceleration (m/s^2)",
+        [(sc.t, sc.veh_acc[:, 0], "", None)],
+        size=(6, 3),
+    )
+    save_figure(
+        out / "fig07_sled_pitch.png",
+        "Fig. 7: head pitch, sled",
+        "head pitch (deg, + flexion)",
+        [
+            (t, hp_a, "", "active"),
+            (t, hp_p, "--", "passive"),
+            (t, np.asarray(act.out.t1)[:, 0], ":", "T1 (active)"),
+        ],
+        zero_line=True,
+        legend={},
+    )
+    save_figure(
+        out / "fig08_sled_activation.png",
+        "Fig. 8: muscle activation, sled",
+        "activation",
+        [(t, a_g[:, i], "", g) for i, g in enumerate(GROUPS)],
+        legend={"ncol": 3, "fontsize": 8},
+    )
+    ev = t >= 0
 
     def window(lo, hi):
         return (t >= lo) & (t < hi)
@@ -119,40 +137,32 @@ def main(argv=None):
     # --- circle: figures 9, 10, 11
     sc = S.get("circle", model.dt)
     t, act, pas = run_pair(model, sc, p, cfg)
-    plt.figure(figsize=(6, 3))
-    plt.plot(sc.t, sc.veh_pos[:, 0], label="X")
-    plt.plot(sc.t, sc.veh_pos[:, 1], label="Y")
-    plt.xlabel("time (s)")
-    plt.ylabel("position (m)")
-    plt.legend()
-    plt.title("Fig. 9: circle, global X and Y")
-    plt.tight_layout()
-    plt.savefig(out / "fig09_circle_xy.png", dpi=110)
-    plt.close()
-    plt.figure(figsize=(7, 3.5))
-    plt.plot(t, np.asarray(act.out.head)[:, 1], label="active")
-    plt.plot(t, np.asarray(pas.out.head)[:, 1], "--", label="passive")
-    plt.axhline(0, color="k", lw=0.5)
-    plt.xlabel("time (s)")
-    plt.ylabel("head roll (deg, + right)")
-    plt.legend()
-    plt.title("Fig. 10: head roll, circle")
-    plt.tight_layout()
-    plt.savefig(out / "fig10_circle_roll.png", dpi=110)
-    plt.close()
-    side = np.asarray(act.out.activation_side)
-    plt.figure(figsize=(7, 3.5))
-    plt.plot(t, side[:, 0], label="rollers left")
-    plt.plot(t, side[:, 1], label="rollers right")
-    plt.xlabel("time (s)")
-    plt.ylabel("activation")
-    plt.legend()
-    plt.title("Fig. 11: roller activation, circle")
-    plt.tight_layout()
-    plt.savefig(out / "fig11_circle_activation.png", dpi=110)
-    plt.close()
-    ev = t >= 0
     r_a, r_p = np.asarray(act.out.head)[:, 1], np.asarray(pas.out.head)[:, 1]
+    side = np.asarray(act.out.activation_side)
+    save_figure(
+        out / "fig09_circle_xy.png",
+        "Fig. 9: circle, global X and Y",
+        "position (m)",
+        [(sc.t, sc.veh_pos[:, 0], "", "X"), (sc.t, sc.veh_pos[:, 1], "", "Y")],
+        size=(6, 3),
+        legend={},
+    )
+    save_figure(
+        out / "fig10_circle_roll.png",
+        "Fig. 10: head roll, circle",
+        "head roll (deg, + right)",
+        [(t, r_a, "", "active"), (t, r_p, "--", "passive")],
+        zero_line=True,
+        legend={},
+    )
+    save_figure(
+        out / "fig11_circle_activation.png",
+        "Fig. 11: roller activation, circle",
+        "activation",
+        [(t, side[:, 0], "", "rollers left"), (t, side[:, 1], "", "rollers right")],
+        legend={},
+    )
+    ev = t >= 0
     numbers["circle"] = {
         "passive_roll_steady_deg": float(r_p[t >= 6].mean()),
         "active_max_abs_roll_deg": float(np.abs(r_a[ev]).max()),
@@ -165,27 +175,27 @@ def main(argv=None):
     }
 
     # --- inverted braking sled: figure 12
-    plt.figure(figsize=(7, 3.5))
+    lines = []
     for name in ("braking_0.2g", "braking_0.4g"):
         sc = S.get(name, model.dt)
         t, act, pas = run_pair(model, sc, p, cfg)
         hp = np.asarray(act.out.head)[:, 0]
-        plt.plot(t, hp, label=f"{name} active")
-        plt.plot(t, np.asarray(pas.out.head)[:, 0], "--", label=f"{name} passive")
+        lines.append((t, hp, "", f"{name} active"))
+        lines.append((t, np.asarray(pas.out.head)[:, 0], "--", f"{name} passive"))
         ev = t >= 0
         numbers[name] = {
             "active_max_abs_pitch_deg": float(np.abs(hp[ev] - hp[t < 0][-1]).max()),
             "passive_max_pitch_deg": float(np.asarray(pas.out.head)[ev, 0].max()),
             "status_active": R.STATUS[int(act.status)],
         }
-    plt.axhline(0, color="k", lw=0.5)
-    plt.xlabel("time (s)")
-    plt.ylabel("head pitch (deg, + flexion)")
-    plt.legend(fontsize=8)
-    plt.title("Fig. 12: head pitch, inverted braking sled")
-    plt.tight_layout()
-    plt.savefig(out / "fig12_braking_pitch.png", dpi=110)
-    plt.close()
+    save_figure(
+        out / "fig12_braking_pitch.png",
+        "Fig. 12: head pitch, inverted braking sled",
+        "head pitch (deg, + flexion)",
+        lines,
+        zero_line=True,
+        legend={"fontsize": 8},
+    )
     numbers["wall_time_s"] = round(time.perf_counter() - t_start, 1)
     numbers["device"] = str(jax.devices()[0])
     (out / "numbers.json").write_text(json.dumps(numbers, indent=1) + "\n")

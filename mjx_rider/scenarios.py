@@ -13,6 +13,10 @@ Paper scenarios (SCIENCE.md, figures 5-12):
   the lead-in runs straight at the circle's speed, so the lateral load steps on at t = 0.
 * ``braking_0.2g`` / ``braking_0.4g``: inverted braking sled, steady deceleration from a speed
   that ends at rest after ``duration`` (volunteer trials, N=8, aware/unaware).
+
+Measured inputs: ``from_sled_arrays`` / ``from_vehicle_arrays`` / ``from_t1_arrays`` build a
+scenario from sampled arrays (``tuning.fit`` uses them for trials); ``from_sled_csv`` /
+``from_vehicle_csv`` / ``from_t1_csv`` read and check a file (``mjx_rider.csvio``) and call them.
 """
 
 from __future__ import annotations
@@ -128,16 +132,19 @@ def _time(dt: float, lead_in: float, duration: float) -> np.ndarray:
     return -lead_in + dt * np.arange(n)
 
 
+def _joints(t: np.ndarray, x=None, y=None, z=None, yaw=None) -> np.ndarray:
+    """(T, 4) columns of the driven joints x, y, z, yaw on the grid ``t``; omitted ones are 0."""
+    zero = np.zeros_like(t)
+    return np.stack([zero if c is None else c for c in (x, y, z, yaw)], 1)
+
+
 def from_longitudinal(
     name: str, t: np.ndarray, ax: np.ndarray, v0: float, dt: float, description: str = ""
 ) -> Scenario:
     """Straight-line motion along x from its forward acceleration ``ax(t)`` (m/s^2)."""
     vx = v0 + np.concatenate([[0.0], np.cumsum(0.5 * (ax[1:] + ax[:-1]) * dt)])
     x = np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
-    z = np.zeros_like(t)
-    pos = np.stack([x, z, z, z], 1)
-    vel = np.stack([vx, z, z, z], 1)
-    acc = np.stack([ax, z, z, z], 1)
+    pos, vel, acc = _joints(t, x=x), _joints(t, x=vx), _joints(t, x=ax)
     return Scenario(name, dt, t, pos, vel, acc, description=description)
 
 
@@ -183,15 +190,14 @@ def circle(
     vy = np.where(on, v * np.sin(w * tc), 0.0)
     ax = np.where(on, -v * w * np.sin(w * tc), 0.0)
     ay = np.where(on, v * w * np.cos(w * tc), 0.0)
-    z = np.zeros_like(t)
     wz = np.where(on, w, 0.0)
     return Scenario(
         "circle",
         dt,
         t,
-        np.stack([x, y, z, psi], 1),
-        np.stack([vx, vy, z, wz], 1),
-        np.stack([ax, ay, z, z], 1),
+        _joints(t, x=x, y=y, yaw=psi),
+        _joints(t, x=vx, y=vy, yaw=wz),
+        _joints(t, x=ax, y=ay),
         description=f"uniform circle to the left: {lateral_g} g lateral, radius {radius} m, "
         f"omega {w:.3f} rad/s, {duration} s",
     )
@@ -237,48 +243,17 @@ def standstill(dt: float, duration: float = 1.0) -> Scenario:
     return from_longitudinal("standstill", t, np.zeros_like(t), 0.0, dt, "vehicle at rest")
 
 
+def _event_grid(t_src: np.ndarray, dt: float) -> np.ndarray:
+    """``dt * k`` (s) from 0 to the input's duration ``t_src[-1] - t_src[0]`` (whole steps)."""
+    return dt * np.arange(int(np.floor((t_src[-1] - t_src[0]) / dt)) + 1)
+
+
 def _derivatives(t_src: np.ndarray, y: np.ndarray, dt: float, t_new: np.ndarray):
     """Resample ``y`` (columns) onto ``t_new`` and differentiate twice (central differences)."""
     yn = np.stack([np.interp(t_new, t_src, c) for c in np.atleast_2d(y.T)], 1)
     v = np.gradient(yn, dt, axis=0)
     a = np.gradient(v, dt, axis=0)
     return yn, v, a
-
-
-def from_vehicle_csv(path: str | Path, dt: float, lead_in: float = 1.0) -> Scenario:
-    """A vehicle trajectory file (``csvio.load_vehicle_trajectory`` documents the format)."""
-    tab = csvio.load_vehicle_trajectory(path)
-    c = tab.columns
-    t_src = c["time_s"]
-    z = c.get("z_m", np.zeros_like(t_src))
-    y = np.stack([c["x_m"], c["y_m"], z, np.deg2rad(c["heading_deg"])], 1)
-    t_ev = t_src[0] + dt * np.arange(int(np.floor((t_src[-1] - t_src[0]) / dt)) + 1)
-    pos, vel, acc = _derivatives(t_src, y, dt, t_ev)
-    return _with_lead_in(
-        Path(path).stem,
-        t_ev - t_ev[0],
-        pos,
-        vel,
-        acc,
-        dt,
-        lead_in,
-        f"vehicle trajectory from {Path(path).name}",
-    )
-
-
-def from_sled_csv(path: str | Path, dt: float, lead_in: float = 1.0) -> Scenario:
-    tab = csvio.load_sled_pulse(path)
-    t_src, ax = tab.columns["time_s"], tab.columns["sled_ax_mps2"]
-    t_ev = dt * np.arange(int(np.floor((t_src[-1] - t_src[0]) / dt)) + 1)
-    a = np.interp(t_ev + t_src[0], t_src, ax)
-    # start at the speed that makes the pulse end at rest if it is a braking pulse
-    dv = np.trapezoid(a, dx=dt)
-    v0 = max(-dv, 0.0)
-    t = np.concatenate([-lead_in + dt * np.arange(round(lead_in / dt)), t_ev])
-    a_full = np.concatenate([np.zeros(round(lead_in / dt)), a])
-    return from_longitudinal(
-        Path(path).stem, t, a_full, v0, dt, f"sled pulse from {Path(path).name}"
-    )
 
 
 def _with_lead_in(name, t_ev, pos, vel, acc, dt, lead_in, description) -> Scenario:
@@ -299,25 +274,131 @@ def _with_lead_in(name, t_ev, pos, vel, acc, dt, lead_in, description) -> Scenar
     )
 
 
-def from_t1_csv(
-    path: str | Path, dt: float, lead_in: float = 1.0, t1_height: float | None = None
+def from_sled_arrays(
+    name: str,
+    t: np.ndarray,
+    ax: np.ndarray,
+    dt: float,
+    lead_in: float = 1.0,
+    description: str = "",
 ) -> Scenario:
-    """T1-driven mode: measured T1 acceleration (x, z) and pitch drive the torso.
+    """A straight-line sled pulse from samples (the kinematics of :func:`from_sled_csv`).
+
+    ``t`` (s, increasing; may be non-uniform): its first sample is scenario time 0. ``ax``
+    (m/s^2): forward acceleration of the sled, negative = braking. It is linearly resampled onto
+    ``dt * k`` for k = 0 .. floor((t[-1] - t[0]) / dt). A pulse whose net speed change is
+    negative (braking) starts at the speed that makes it end at rest, any other at rest; the
+    ``lead_in`` (s, rounded to whole steps) before it runs at that speed with zero acceleration.
+    """
+    t = np.asarray(t, float)
+    t_ev = _event_grid(t, dt)
+    a = np.interp(t_ev + t[0], t, ax)
+    # start at the speed that makes the pulse end at rest if it is a braking pulse
+    dv = np.trapezoid(a, dx=dt)
+    v0 = max(-dv, 0.0)
+    n = round(lead_in / dt)
+    t_all = np.concatenate([-lead_in + dt * np.arange(n), t_ev])
+    a_full = np.concatenate([np.zeros(n), a])
+    return from_longitudinal(name, t_all, a_full, v0, dt, description)
+
+
+def from_sled_csv(path: str | Path, dt: float, lead_in: float = 1.0) -> Scenario:
+    """A sled pulse file (``csvio.load_sled_pulse`` documents the format; see
+    :func:`from_sled_arrays`)."""
+    tab = csvio.load_sled_pulse(path)
+    return from_sled_arrays(
+        Path(path).stem,
+        tab.columns["time_s"],
+        tab.columns["sled_ax_mps2"],
+        dt,
+        lead_in,
+        f"sled pulse from {Path(path).name}",
+    )
+
+
+def from_vehicle_arrays(
+    name: str,
+    t: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    heading_deg: np.ndarray,
+    dt: float,
+    z: np.ndarray | None = None,
+    lead_in: float = 1.0,
+    description: str = "",
+) -> Scenario:
+    """A vehicle trajectory from samples (the kinematics of :func:`from_vehicle_csv`).
+
+    ``t`` (s, increasing; may be non-uniform): its first sample is scenario time 0. ``x``, ``y``
+    (m): world position, x = the forward direction at the first sample, y positive to the left;
+    ``heading_deg`` (deg): yaw about world z (up), positive to the left, 0 at the first sample
+    and unwrapped; ``z`` (m, up; None = flat road). The path is linearly resampled onto
+    ``t[0] + dt * k`` for k = 0 .. floor((t[-1] - t[0]) / dt) and differentiated twice by central
+    differences. During the ``lead_in`` (s, rounded to whole steps) the vehicle moves straight at
+    the first sample's translational velocity (zero yaw rate, zero acceleration).
+    """
+    t = np.asarray(t, float)
+    zc = np.zeros_like(t) if z is None else z
+    cols = np.stack([x, y, zc, np.deg2rad(heading_deg)], 1)
+    t_ev = t[0] + _event_grid(t, dt)
+    pos, vel, acc = _derivatives(t, cols, dt, t_ev)
+    return _with_lead_in(name, t_ev - t_ev[0], pos, vel, acc, dt, lead_in, description)
+
+
+def from_vehicle_csv(path: str | Path, dt: float, lead_in: float = 1.0) -> Scenario:
+    """A vehicle trajectory file (``csvio.load_vehicle_trajectory`` documents the format; see
+    :func:`from_vehicle_arrays`)."""
+    tab = csvio.load_vehicle_trajectory(path)
+    c = tab.columns
+    return from_vehicle_arrays(
+        Path(path).stem,
+        c["time_s"],
+        c["x_m"],
+        c["y_m"],
+        c["heading_deg"],
+        dt,
+        z=c.get("z_m"),
+        lead_in=lead_in,
+        description=f"vehicle trajectory from {Path(path).name}",
+    )
+
+
+def from_t1_arrays(
+    name: str,
+    t: np.ndarray,
+    ax: np.ndarray,
+    az: np.ndarray,
+    pitch_deg: np.ndarray,
+    dt: float,
+    lead_in: float = 1.0,
+    t1_height: float | None = None,
+    description: str = "",
+) -> Scenario:
+    """T1-driven mode from samples (the kinematics of :func:`from_t1_csv`).
+
+    ``t`` (s, increasing; may be non-uniform): its first sample is scenario time 0. ``ax``, ``az``
+    (m/s^2): T1 linear acceleration along sled x (forward) and z (up), kinematic (gravity not
+    included, 0 at rest); ``pitch_deg`` (deg): T1 rotation about the sled's lateral axis,
+    positive = forward flexion, relative to the initial posture. All are linearly resampled onto
+    ``dt * k`` for k = 0 .. floor((t[-1] - t[0]) / dt); the pitch is differentiated by central
+    differences and prescribed (``t1_drive = 1``).
 
     The vehicle carries the seat; its x/z reference is chosen so that the T1 point follows the
-    measured acceleration given the prescribed torso pitch about the seat (``t1_height`` above
-    it; default: the model's).
+    measured acceleration given the prescribed torso pitch about the seat (``t1_height``, m,
+    above it; default: the model's). During the ``lead_in`` (s, rounded to whole steps) the seat
+    is at rest and the pitch holds its first value.
     """
-    from mjx_rider import model as _model
+    t = np.asarray(t, float)
+    if t1_height is None:
+        from mjx_rider import model as _model
 
-    tab = csvio.load_t1_motion(path)
-    c = tab.columns
-    t_src = c["time_s"]
-    h = _model.load().meta["anthropometry"]["seat_below_t1"] if t1_height is None else t1_height
-    t_ev = dt * np.arange(int(np.floor((t_src[-1] - t_src[0]) / dt)) + 1)
-    ax = np.interp(t_ev + t_src[0], t_src, c["t1_ax_mps2"])
-    az = np.interp(t_ev + t_src[0], t_src, c["t1_az_mps2"])
-    th = np.deg2rad(np.interp(t_ev + t_src[0], t_src, c["t1_pitch_deg"]))
+        h = _model.load().meta["anthropometry"]["seat_below_t1"]
+    else:
+        h = t1_height
+    t_ev = _event_grid(t, dt)
+    ax = np.interp(t_ev + t[0], t, ax)
+    az = np.interp(t_ev + t[0], t, az)
+    th = np.deg2rad(np.interp(t_ev + t[0], t, pitch_deg))
     th_d = np.gradient(th, dt)
     th_dd = np.gradient(th_d, dt)
     # T1 = seat + h (sin th, cos th): seat acceleration = T1 acceleration - d2/dt2 of the offset
@@ -328,16 +409,15 @@ def from_t1_csv(
     vz = np.concatenate([[0.0], np.cumsum(0.5 * (sz[1:] + sz[:-1]) * dt)])
     x = np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
     zz = np.concatenate([[0.0], np.cumsum(0.5 * (vz[1:] + vz[:-1]) * dt)])
-    zero = np.zeros_like(t_ev)
     s = _with_lead_in(
-        Path(path).stem,
+        name,
         t_ev,
-        np.stack([x, zero, zz, zero], 1),
-        np.stack([vx, zero, vz, zero], 1),
-        np.stack([sx, zero, sz, zero], 1),
+        _joints(t_ev, x=x, z=zz),
+        _joints(t_ev, x=vx, z=vz),
+        _joints(t_ev, x=sx, z=sz),
         dt,
         lead_in,
-        f"T1 motion from {Path(path).name}",
+        description,
     )
     n = s.steps - len(t_ev)
     t1p = np.concatenate([np.full(n, th[0]), th])
@@ -353,6 +433,26 @@ def from_t1_csv(
         t1_vel=np.stack([t1v, np.zeros_like(t1v)], 1),
         t1_drive=1.0,
         description=s.description,
+    )
+
+
+def from_t1_csv(
+    path: str | Path, dt: float, lead_in: float = 1.0, t1_height: float | None = None
+) -> Scenario:
+    """A T1 motion file (``csvio.load_t1_motion`` documents the format; see
+    :func:`from_t1_arrays`): measured T1 acceleration (x, z) and pitch drive the torso."""
+    tab = csvio.load_t1_motion(path)
+    c = tab.columns
+    return from_t1_arrays(
+        Path(path).stem,
+        c["time_s"],
+        c["t1_ax_mps2"],
+        c["t1_az_mps2"],
+        c["t1_pitch_deg"],
+        dt,
+        lead_in=lead_in,
+        t1_height=t1_height,
+        description=f"T1 motion from {Path(path).name}",
     )
 
 

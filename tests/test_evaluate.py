@@ -72,7 +72,7 @@ W = np.array([3.0, 1.0])  # scenario weights
 def evaluator(model, scenarios, objective):
     # chunk 2: N = 2 is one chunk, N = 3 two chunks (the last padded), ONE compiled shape
     return make_evaluator(model, scenarios, objective, SETTINGS, chunk_size=2, weights=W,
-                          progress=True)
+                          progress=True, traces=True)
 
 
 class Run(NamedTuple):
@@ -109,6 +109,7 @@ def loop_reference(model, scenarios, objective, params_list):
     per = np.zeros((len(params_list), len(scenarios)))
     status = np.zeros_like(per, dtype=int)
     metrics = {}
+    heads = {}
     for i, p in enumerate(params_list):
         for m, s in enumerate(scenarios):
             r = f(mx, p, s.padded(steps).drive())
@@ -119,7 +120,8 @@ def loop_reference(model, scenarios, objective, params_list):
             status[i, m] = st
             for k, v in objective.report(out, st, t_offset=s.t[0]).items():
                 metrics.setdefault(k, np.zeros_like(per))[i, m] = float(v)
-    return per, status, metrics
+            heads[i, m] = np.asarray(out.head)
+    return per, status, metrics, heads
 
 
 def test_shapes(chunked, one_chunk):
@@ -130,7 +132,7 @@ def test_shapes(chunked, one_chunk):
 
 
 def test_equals_loop_of_single_rollouts(chunked, loop_reference):
-    per, status, metrics = loop_reference
+    per, status, metrics, heads = loop_reference
     np.testing.assert_array_equal(chunked.status, status)
     ok = np.isfinite(per)
     assert ok[[0, 2]].all()
@@ -141,6 +143,21 @@ def test_equals_loop_of_single_rollouts(chunked, loop_reference):
               "steady_activation.roll_left"):
         np.testing.assert_allclose(chunked.metrics[k][[0, 2]], metrics[k][[0, 2]], rtol=1e-9,
                                    atol=1e-12, err_msg=k)
+    # traces=True: each world's recorded series, its own samples first (then the padded tail)
+    for (i, m), h in heads.items():
+        if i != 1:
+            np.testing.assert_allclose(chunked.metrics["trace.head"][i, m, : len(h)], h,
+                                       rtol=1e-9, atol=1e-12)
+
+
+def test_comparison_plot_from_traces(evaluator, chunked, tmp_path):
+    from tuning.commands import plot_comparison
+
+    metrics = {k: v[[0, 2]] for k, v in chunked.metrics.items()}
+    path = tmp_path / "comparison.png"
+    plot_comparison(path, [s.name for s in evaluator.scenarios], evaluator.infos, metrics,
+                    ("default", "other"))
+    assert path.stat().st_size > 20_000 and path.read_bytes()[:4] == b"\x89PNG"
 
 
 def test_failed_world_is_inf_only_there(chunked):

@@ -44,6 +44,23 @@ def test_converges_from_four_starts_at_once():
     assert r.history[-1]["best_so_far"] <= r.history[0]["best"]
 
 
+
+def test_without_final_eval_reports_only_evaluated_points():
+    """final_eval=False: z / loss are the last evaluated points, best_* the best evaluated one."""
+    calls = []
+
+    def counted(z):
+        calls.append(1)  # traced once per compile: counts compiled programs, not evaluations
+        return quad(z)
+
+    r = gradient_fit(counted, Z0S, steps=5, lr=0.05, progress=False, final_eval=False)
+    assert len(calls) == 1  # only the value_and_grad step was traced
+    for k in range(4):
+        np.testing.assert_allclose(r.loss[k], float(quad(jnp.asarray(r.z[k]))), rtol=1e-6)
+    assert r.best_loss == pytest.approx(min(h["best"] for h in r.history), rel=1e-12)
+    full = gradient_fit(quad, Z0S, steps=5, lr=0.05, progress=False)
+    assert full.best_loss < r.best_loss  # the unevaluated last update was the best one here
+
 def test_nan_region_never_gives_nan_params():
     z0s = np.array([[0.0, 1.0], [0.5, -1.0], [-1.0, 0.5]])
     r = gradient_fit(nan_region, z0s, steps=150, lr=0.1, progress=False)

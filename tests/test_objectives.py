@@ -149,6 +149,31 @@ def test_unknown_term_and_missing_reference():
         Objective({"tracking_rms": 1.0})(outputs(np.zeros(10)), 0)
 
 
+def test_activation_rate_of_a_swing_and_its_window():
+    """Chatter penalty: RMS of the backward-difference rate, by hand (NumPy) and in closed form."""
+    dt = 0.01
+    t = np.arange(200) * dt  # 2 s, 10 ms samples as in `mjx-rider tune`
+    a = np.zeros((200, len(GROUPS)))
+    a[:, 0] = 0.5 + 0.3 * np.sin(2 * np.pi * 10 * t)  # flexor: 10 Hz swing of +-0.3
+    a[:, 1] = 0.2 + 0.5 * t  # extensor: a ramp of 0.5 1/s
+    out = outputs(np.zeros(200), activation=a, dt=dt)
+    rate = np.diff(a, axis=0) / dt
+    expect = np.sqrt(np.mean(np.sum(rate**2, axis=1)))
+    assert float(ob.activation_rate(out)) == pytest.approx(expect, rel=1e-9)
+    # closed form of the sampled sine's difference: amplitude 2 A sin(w dt / 2) / dt, plus the ramp
+    amp = 2 * 0.3 * np.sin(np.pi * 10 * dt) / dt
+    assert float(ob.activation_rate(out)) == pytest.approx(np.sqrt(amp**2 / 2 + 0.25), rel=2e-2)
+    # a constant activation has no rate; only pairs inside the window count
+    assert float(ob.activation_rate(outputs(np.zeros(50), activation=[0.3] * 5))) < 1e-5
+    w = (t >= 1.0).astype(float)
+    a2 = a.copy()
+    a2[:100, 0] = np.where(np.arange(100) % 2, 1.0, 0.0)  # violent chatter before the window
+    out2 = outputs(np.zeros(200), activation=a2, dt=dt)
+    inside = np.sqrt(np.mean(np.sum(rate[100:] ** 2, axis=1)))
+    assert float(ob.activation_rate(out2, w)) == pytest.approx(inside, rel=1e-9)
+    assert Objective({"activation_rate": 1.0}, t_from=None)(out, 0) == pytest.approx(expect)
+
+
 ALL_TERMS = {k: 1.0 for k in ob.TERMS}
 
 

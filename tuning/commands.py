@@ -192,6 +192,7 @@ def add_subcommands(sub) -> None:
     t.add_argument("--zn-points", type=int, default=16, help="ZN: kp grid size (1..1000 1/rad)")
     t.add_argument("--zn-duration", type=float, default=1.5, help="ZN: excitation length (s)")
     t.add_argument("--zn-load-g", type=float, default=0.2, help="ZN: load step (g)")
+    t.add_argument("--no-plots", action="store_true", help="skip comparison.png")
     _common(t)
     t.set_defaults(func=cmd_tune)
 
@@ -362,6 +363,51 @@ def comparison_markdown(comp: dict) -> str:
     return "\n".join(lines) + "\n"
 
 
+def plot_comparison(path: Path, names, infos, metrics: dict, labels=("ZN", "tuned")) -> None:
+    """Head pitch / roll and group activations per scenario for each parameter set.
+
+    ``metrics``: an evaluator result's metrics with traces (``make_evaluator(traces=True)``),
+    sets along axis 0, scenarios along axis 1; ``infos``: the evaluator's scenario infos.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from mjx_rider.model import GROUPS
+
+    n = len(names)
+    fig, axes = plt.subplots(2, n, figsize=(4.2 * n, 5.6), sharex="col", squeeze=False)
+    styles = ("--", "-", ":", "-.")
+    for m, (name, info) in enumerate(zip(names, infos, strict=True)):
+        k = info.n_rec
+        ax_h, ax_a = axes[0, m], axes[1, m]
+        for i, lab in enumerate(labels):
+            t = info.t0 + np.asarray(metrics["trace.t"][i, m, :k])
+            head = np.asarray(metrics["trace.head"][i, m, :k])
+            act = np.asarray(metrics["trace.activation"][i, m, :k])
+            ls = styles[i % len(styles)]
+            ax_h.plot(t, head[:, 0], ls, color="C0", label=f"pitch, {lab}")
+            ax_h.plot(t, head[:, 1], ls, color="C3", label=f"roll, {lab}")
+            for j, g in enumerate(GROUPS):
+                ax_a.plot(t, act[:, j], ls, color=f"C{j}", lw=1,
+                          label=f"{g}, {lab}" if i == len(labels) - 1 or j == 0 else None)
+        ax_h.axhline(0, color="k", lw=0.5)
+        ax_h.set_title(name, fontsize=10)
+        ax_a.set_ylim(-0.02, 1.02)
+        ax_a.set_xlabel("time (s)")
+        if m == 0:
+            ax_h.set_ylabel("head angle (deg)\npitch + flexion, roll + right")
+            ax_a.set_ylabel("group-mean activation")
+    axes[0, 0].legend(fontsize=7)
+    axes[1, -1].legend(fontsize=6, ncol=2)
+    fig.suptitle(" vs ".join(f"{lab} ({styles[i % len(styles)]})"
+                             for i, lab in enumerate(labels)), fontsize=10)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
 def cmd_tune(a: argparse.Namespace) -> int:
     import jax
     import jax.numpy as jnp
@@ -434,9 +480,13 @@ def cmd_tune(a: argparse.Namespace) -> int:
 
     _log("evaluating ZN and tuned gains on every scenario...")
     ev = make_evaluator(model, scenarios, objective, settings._replace(checkpoint=False),
-                        chunk_size=1 if on_cpu else None, metrics=True, progress=False)
+                        chunk_size=1 if on_cpu else None, metrics=True, progress=False,
+                        traces=not a.no_plots)
     both = ev(stack_params([rp.from_dict(rp.to_dict(zn_params)),
                             rp.from_dict(rp.to_dict(tuned))]))
+    if not a.no_plots:
+        plot_comparison(run.path / "comparison.png", names, ev.infos, both.metrics,
+                        ("ZN", f"tuned ({a.method})"))
     zn_rows, our_rows = _metrics_rows(names, both, 0), _metrics_rows(names, both, 1)
     comp = {
         "method": a.method,
@@ -470,5 +520,6 @@ def cmd_tune(a: argparse.Namespace) -> int:
     }
     (run.path / RESULT).write_text(json.dumps(_finite(result), indent=1) + "\n")
     print(comparison_markdown(comp))
-    _log(f"wrote {run.path}/ (result.json, comparison.md/json, zn.json, search/, manifest.json)")
+    _log(f"wrote {run.path}/ (result.json, comparison.md/json/png, zn.json, search/, "
+         "manifest.json)")
     return 0

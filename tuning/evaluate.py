@@ -60,6 +60,7 @@ CHUNK_ENV = "MJX_RIDER_CHUNK_SIZE"
 MEMORY_ENV = "MJX_RIDER_EVAL_MEMORY"
 CPU_BUDGET = 2 * 1024**3  # bytes, default memory budget on CPU
 DEFAULT_PENALTY = 1e6  # finite stand-in for a failed world on the gradient path
+TRACE_KEYS = ("t", "head", "activation", "activation_side")  # rollout.Outputs fields (traces=)
 
 
 class EvalResult(NamedTuple):
@@ -402,6 +403,7 @@ def make_evaluator(
     metrics: bool = True,
     progress: bool | None = None,
     devices: Sequence[jax.Device] | None = None,
+    traces: bool = False,
 ) -> Evaluator:
     """Compile-once evaluator of N parameter sets x M scenarios.
 
@@ -409,7 +411,9 @@ def make_evaluator(
     tracking terms. ``weights``: per-scenario weights of the mean loss (default equal).
     ``smooth``: use the objective's differentiable surrogates (default: exact metrics, what a
     gradient-free method should rank by). ``metrics``: also return ``Objective.report`` of every
-    world. ``devices``: default all local devices.
+    world. ``devices``: default all local devices. ``traces``: also return the recorded time
+    series in ``metrics`` (keys ``TRACE_KEYS``, each ``(N, M, T_padded, ...)``; scenario ``m``'s
+    own samples are the first ``infos[m].n_rec``): for plots of a few sets, not for big batches.
     """
     scenarios = tuple(scenarios)
     infos = _scenario_infos(model, scenarios, settings)
@@ -428,7 +432,11 @@ def make_evaluator(
     def batched(mx, params, drives, references):
         per_world = jax.vmap(rollout, in_axes=(None, None, 0))  # scenarios
         res = jax.vmap(per_world, in_axes=(None, 0, None))(mx, params, drives)  # params
-        return _per_scenario(objective, infos, res, references, smooth, metrics, batched=True)
+        per, status, mets = _per_scenario(objective, infos, res, references, smooth, metrics,
+                                          batched=True)
+        if traces:
+            mets = {**mets, **{f"trace.{k}": getattr(res.out, k) for k in TRACE_KEYS}}
+        return per, status, mets
 
     repl = NamedSharding(mesh, PartitionSpec())
     shard = NamedSharding(mesh, PartitionSpec("n"))

@@ -5,9 +5,10 @@ head pitch and/or roll) becomes a :class:`~mjx_rider.scenarios.Scenario` on the 
 (:func:`trial_scenario`) and a :class:`~tuning.objectives.Reference` on the rollout's recorded
 time base (``Settings.record_every x dt``, :func:`prepare_trial`):
 
-* Inputs are built by the same code paths as ``scenarios.from_sled_csv`` /
-  ``from_vehicle_csv`` / ``from_t1_csv`` (the from-array variants below mirror them line by line;
-  ``tests/test_fit.py`` checks they give identical scenarios).
+* Inputs are built by ``scenarios.from_sled_arrays`` / ``from_vehicle_arrays`` /
+  ``from_t1_arrays``, the code that ``scenarios.from_sled_csv`` / ``from_vehicle_csv`` /
+  ``from_t1_csv`` call after reading a file (``tests/test_fit.py`` checks they give identical
+  scenarios).
 * The trial's first sample is scenario time 0. A ``lead_in`` (rounded to whole recorded samples)
   of steady motion comes first so the head settles under gravity; it is excluded from the loss
   (the reference starts at the first recorded sample at t = 0).
@@ -96,68 +97,8 @@ _TOL = 1e-9
 
 
 # ------------------------------------------------------------------------------------------------
-# trial -> scenario (from-array variants of scenarios.from_*_csv)
+# trial -> scenario (scenarios.from_*_arrays, the kinematics of scenarios.from_*_csv)
 # ------------------------------------------------------------------------------------------------
-def _event_grid(t_src: np.ndarray, dt: float) -> np.ndarray:
-    """``dt * k`` from 0 to the trial's duration (the grid of scenarios.from_*_csv)."""
-    return dt * np.arange(int(np.floor((t_src[-1] - t_src[0]) / dt)) + 1)
-
-
-def _sled_scenario(name: str, t_src, ax_src, dt: float, lead_in: float, description: str):
-    """As ``scenarios.from_sled_csv`` (braking pulses start at the speed that ends at rest)."""
-    t_ev = _event_grid(t_src, dt)
-    a = np.interp(t_ev + t_src[0], t_src, ax_src)
-    dv = np.trapezoid(a, dx=dt)
-    v0 = max(-dv, 0.0)
-    n = round(lead_in / dt)
-    t = np.concatenate([-lead_in + dt * np.arange(n), t_ev])
-    a_full = np.concatenate([np.zeros(n), a])
-    return sc.from_longitudinal(name, t, a_full, v0, dt, description)
-
-
-def _vehicle_scenario(name: str, t_src, cols: dict, dt: float, lead_in: float, description: str):
-    """As ``scenarios.from_vehicle_csv`` (same private helpers: resample, differentiate)."""
-    z = cols.get("z_m", np.zeros_like(t_src))
-    y = np.stack([cols["x_m"], cols["y_m"], z, np.deg2rad(cols["heading_deg"])], 1)
-    t_ev = t_src[0] + _event_grid(t_src, dt)
-    pos, vel, acc = sc._derivatives(t_src, y, dt, t_ev)
-    return sc._with_lead_in(name, t_ev - t_ev[0], pos, vel, acc, dt, lead_in, description)
-
-
-def _t1_scenario(name: str, t_src, cols: dict, dt: float, lead_in: float, t1_height: float,
-                 description: str):
-    """As ``scenarios.from_t1_csv``: the seat's x/z reference makes T1 follow the measured
-    acceleration given the prescribed torso pitch about the seat (``t1_height`` above it)."""
-    h = t1_height
-    t_ev = _event_grid(t_src, dt)
-    ax = np.interp(t_ev + t_src[0], t_src, cols["t1_ax_mps2"])
-    az = np.interp(t_ev + t_src[0], t_src, cols["t1_az_mps2"])
-    th = np.deg2rad(np.interp(t_ev + t_src[0], t_src, cols["t1_pitch_deg"]))
-    th_d = np.gradient(th, dt)
-    th_dd = np.gradient(th_d, dt)
-    ox = h * (np.cos(th) * th_dd - np.sin(th) * th_d**2)
-    oz = h * (-np.sin(th) * th_dd - np.cos(th) * th_d**2)
-    sx, sz = ax - ox, az - oz
-    vx = np.concatenate([[0.0], np.cumsum(0.5 * (sx[1:] + sx[:-1]) * dt)])
-    vz = np.concatenate([[0.0], np.cumsum(0.5 * (sz[1:] + sz[:-1]) * dt)])
-    x = np.concatenate([[0.0], np.cumsum(0.5 * (vx[1:] + vx[:-1]) * dt)])
-    zz = np.concatenate([[0.0], np.cumsum(0.5 * (vz[1:] + vz[:-1]) * dt)])
-    zero = np.zeros_like(t_ev)
-    s = sc._with_lead_in(
-        name, t_ev, np.stack([x, zero, zz, zero], 1), np.stack([vx, zero, vz, zero], 1),
-        np.stack([sx, zero, sz, zero], 1), dt, lead_in, description,
-    )
-    n = s.steps - len(t_ev)
-    t1p = np.concatenate([np.full(n, th[0]), th])
-    t1v = np.concatenate([np.zeros(n), th_d])
-    return Scenario(
-        s.name, dt, s.t, s.veh_pos, s.veh_vel, s.veh_acc,
-        t1_pos=np.stack([t1p, np.zeros_like(t1p)], 1),
-        t1_vel=np.stack([t1v, np.zeros_like(t1v)], 1),
-        t1_drive=1.0, description=s.description,
-    )
-
-
 def trial_scenario(trial: Trial, dt: float, lead_in: float = 1.0,
                    t1_height: float | None = None) -> Scenario:
     """The trial's prescribed input as a scenario on the step ``dt`` with a ``lead_in`` (s).
@@ -166,17 +107,18 @@ def trial_scenario(trial: Trial, dt: float, lead_in: float = 1.0,
     ``t1`` trials; default: the rider model's anthropometry.
     """
     t_src = np.asarray(trial.t, float)
+    cols = trial.inputs
     desc = f"trial {trial.name} ({trial.input_kind} input, {trial.duration_s:.3g} s)"
     if trial.input_kind == "sled":
-        return _sled_scenario(trial.name, t_src, trial.inputs["sled_ax_mps2"], dt, lead_in, desc)
+        return sc.from_sled_arrays(trial.name, t_src, cols["sled_ax_mps2"], dt, lead_in, desc)
     if trial.input_kind == "vehicle":
-        return _vehicle_scenario(trial.name, t_src, trial.inputs, dt, lead_in, desc)
+        return sc.from_vehicle_arrays(trial.name, t_src, cols["x_m"], cols["y_m"],
+                                      cols["heading_deg"], dt, z=cols.get("z_m"),
+                                      lead_in=lead_in, description=desc)
     if trial.input_kind == "t1":
-        if t1_height is None:
-            from mjx_rider import model as _model
-
-            t1_height = _model.load().meta["anthropometry"]["seat_below_t1"]
-        return _t1_scenario(trial.name, t_src, trial.inputs, dt, lead_in, t1_height, desc)
+        return sc.from_t1_arrays(trial.name, t_src, cols["t1_ax_mps2"], cols["t1_az_mps2"],
+                                 cols["t1_pitch_deg"], dt, lead_in=lead_in, t1_height=t1_height,
+                                 description=desc)
     raise InputError(f"trial {trial.name}: unknown input kind {trial.input_kind!r}",
                      path=trial.path)
 
@@ -332,7 +274,8 @@ def _input_columns(scenario: Scenario, ev: slice, t1_height: float) -> tuple[str
 def synthesize_trial(model: RiderModel, params: RiderParams, scenario: Scenario,
                      noise_deg: float = 0.5, seed: int = 0, path: str | Path | None = None, *,
                      settings: ro.Settings = DEFAULT_SETTINGS,
-                     channels: Sequence[str] = CHANNELS, meta: dict | None = None) -> Trial:
+                     channels: Sequence[str] = CHANNELS, meta: dict | None = None,
+                     pad_to: int | None = None) -> Trial:
     """A synthetic trial CSV from a rollout with known ``params`` (for identifiability tests).
 
     The trial covers ``scenario`` from t = 0 (its lead-in, the steps at t < 0, is the settling
@@ -345,7 +288,9 @@ def synthesize_trial(model: RiderModel, params: RiderParams, scenario: Scenario,
     head ``channels`` (pitch and/or roll) linearly interpolated onto the step, plus i.i.d.
     Gaussian noise of ``noise_deg`` per sample (``numpy`` generator seeded by ``seed``). The
     metadata keep the true parameters (``true_params``, JSON) and the lead-in. Writes ``path``
-    (default ``<scenario name>.csv``) and returns the loaded trial.
+    (default ``<scenario name>.csv``) and returns the loaded trial. ``pad_to``: simulate padded
+    to this many steps (:func:`simulate_scenarios`; one compiled shape for trials of different
+    lengths, which on an accelerator saves a compile per trial).
     """
     bad = [c for c in channels if c not in CHANNELS]
     if bad or not channels:
@@ -380,7 +325,7 @@ def synthesize_trial(model: RiderModel, params: RiderParams, scenario: Scenario,
     placeholder = {MEASURED_COLUMNS[0]: np.zeros(n_ev)}
     draft = Trial(path.stem, path, kind, t, inputs, placeholder, info, "")
     pt = prepare_trial(model, draft, settings, lead_in)
-    (o, status), = simulate_scenarios(model, settings, [pt.scenario], params)
+    (o, status), = simulate_scenarios(model, settings, [pt.scenario], params, pad_to=pad_to)
     if status != 0:
         raise InputError(f"synthesize_trial: the rollout of {scenario.name} failed "
                          f"({ro.STATUS[status]}); choose other parameters")
@@ -797,7 +742,8 @@ def fit_trials(
 
             opt = optax.adam(optax.exponential_decay(lr, 1, lr_decay))
         res = gradient_fit(loss, z0s, steps=steps, lr=lr, optimizer=opt, clip=clip, seed=seed,
-                           run_dir=search_dir, resume=resume, progress=progress)
+                           run_dir=search_dir, resume=resume, progress=progress,
+                           final_eval=False)  # the report below re-simulates the best point
         best_z, best_loss, history = res.best_z, res.best_loss, res.history
         pop_result = None
     else:

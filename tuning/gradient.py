@@ -135,6 +135,7 @@ def gradient_fit(
     run_dir: RunDir | None = None,
     resume: bool = False,
     progress: bool = True,
+    final_eval: bool = True,
 ) -> FitResult:
     """Minimise ``loss_single`` from every row of ``z0s`` at once (see the module docstring).
 
@@ -156,6 +157,10 @@ def gradient_fit(
         run_dir: where to write manifest (if none yet), checkpoints and ``history.csv``.
         resume: continue from ``run_dir``'s last checkpoint (fresh start if there is none).
         progress: show a tqdm bar over steps.
+        final_eval: evaluate the points the last update produced (one more, forward-only
+            compile of ``loss_single``). ``False`` skips it: ``z`` / ``loss`` are then the last
+            accepted (evaluated) points, and ``best_*`` comes from the evaluated steps only,
+            which on an accelerator saves a compile of tens of seconds.
     """
     z0s = np.asarray(z0s)
     if z0s.ndim == 1:
@@ -319,7 +324,10 @@ def gradient_fit(
 
     # final points: evaluate, fall back to the last accepted point where non-finite
     h = _to_host(carry)
-    final_loss = np.asarray(vloss(jnp.asarray(h["params"])), np.float64)
+    if final_eval:
+        final_loss = np.asarray(vloss(jnp.asarray(h["params"])), np.float64)
+    else:
+        final_loss = np.full((S,), np.nan)
     fin = np.isfinite(final_loss)
     z = np.where(fin[:, None], h["params"], h["good_params"])
     zl = np.where(fin, final_loss, np.asarray(h["good_loss"], np.float64))

@@ -16,6 +16,12 @@ Terms (``TERMS``; angles in deg, times in s, activations dimensionless):
   indicator ``d_s > band`` -> ``sigmoid((d_s - band) / T)`` (``settle_temperature`` T, deg), so
   ``settled_from(t) = prod_{s >= t} (1 - o_s)`` is a reverse cumulative sum of log-sigmoids; the
   exact value is its ``T -> 0`` limit.
+* ``activation_rate``: RMS over the window of the rate of change of the group activations
+  (1/s): ``sqrt(mean_t sum_g (da_g/dt)^2)`` with ``da/dt`` the backward difference of the
+  recorded samples (a pair counts when both samples are in the window). It penalises chatter, a
+  controller that holds the head by a fast limit cycle of its muscles (upright_rms and effort
+  barely see it). Recorded every 10 ms, a 10 Hz swing of +-0.3 gives ~27 1/s; a smooth
+  response, a few 1/s.
 * ``activation_bound``: mean over the window of ``sum relu(a - cap)^2`` over the 5 group
   activations and the left/right roller activations (``cap`` default 0.8: sustained activation
   above ~80 % of maximum is not physiological for neck muscles); C1, so on the gradient path.
@@ -58,6 +64,7 @@ __all__ = [
     "Objective",
     "Reference",
     "activation_bound",
+    "activation_rate",
     "as_reference",
     "effort",
     "make_reference",
@@ -76,6 +83,7 @@ TERMS = (
     "effort",
     "settling_time",
     "activation_bound",
+    "activation_rate",
     "tracking_rms",
     "tracking_iso",
 )
@@ -194,6 +202,15 @@ def activation_bound(out: Outputs, weights=None, cap: float = 0.8) -> jax.Array:
     w = _weights(out, weights)
     a = jnp.concatenate([out.activation, out.activation_side], axis=-1)
     return _wmean(jnp.sum(jnp.maximum(a - cap, 0.0) ** 2, axis=-1), w)
+
+
+def activation_rate(out: Outputs, weights=None) -> jax.Array:
+    """RMS (1/s) over the window of the backward-difference rate of the group activations."""
+    w = _weights(out, weights)
+    rate = jnp.diff(out.activation, axis=0) / _rec_dt(out)
+    pair = w[1:] * w[:-1]
+    ms = _wmean(jnp.sum(rate**2, axis=-1), pair)
+    return jnp.sqrt(ms + 1e-12)  # finite gradient at a constant activation
 
 
 def as_reference(measured, mask=None, start: int = 0) -> Reference:
@@ -334,6 +351,8 @@ class Objective:
                                         self.settle_temperature if smooth else None)
             elif k == "activation_bound":
                 vals[k] = activation_bound(outputs, w, self.cap)
+            elif k == "activation_rate":
+                vals[k] = activation_rate(outputs, w)
             elif k == "tracking_rms":
                 vals[k] = tracking_rms(outputs, reference, smooth=smooth)
             elif k == "tracking_iso":
@@ -381,6 +400,7 @@ class Objective:
             "rms_roll_deg": jnp.sqrt(_wmean(head[:, 1] ** 2, w)),
             "settling_time_s": settling_time(outputs, w, self.band),
             "effort": effort(outputs, w),
+            "activation_rate": activation_rate(outputs, w),
         }
         # settled: the last valid sample is inside the band
         last_in = jnp.where(valid, d <= self.band, True)
