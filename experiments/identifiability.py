@@ -67,6 +67,9 @@ def _parse(argv):
     ap.add_argument("--case", choices=CASES, default="full", help="see the module docstring")
     ap.add_argument("--quick", action="store_true", help="same as --case quick")
     ap.add_argument("--x64", action="store_true", help="float64 (default float32)")
+    ap.add_argument("--tau-d", type=float, default=0.0,
+                    help="PID derivative filter (s) of truth and fit (0: none, as the paper; "
+                         "experiments/delay_zigzag.py shows why >0 helps a gradient fit the delay)")
     ap.add_argument("--resume", action="store_true",
                     help="continue the fits in --out/identifiability_runs_<case> (default: fresh)")
     a = ap.parse_args(argv)
@@ -75,10 +78,10 @@ def _parse(argv):
     return a
 
 
-def truth_params():
+def truth_params(tau_d: float = 0.0):
     from mjx_rider import params as P
 
-    return P.default_params(delay=0.03, tau_act=0.01, tau_deact=0.04)
+    return P.default_params(delay=0.03, tau_act=0.01, tau_deact=0.04, tau_d=tau_d)
 
 
 def free_entries(case: str):
@@ -168,13 +171,14 @@ def main(argv=None) -> int:
     from tuning.spec import Free, ParamSpec
 
     out = Path(a.out)
-    runs = out / f"identifiability_runs_{a.case}"
+    tag = a.case + (f"_taud{a.tau_d * 1e3:g}ms" if a.tau_d else "")
+    runs = out / f"identifiability_runs_{tag}"
     trials_dir = runs / "trials"
     trials_dir.mkdir(parents=True, exist_ok=True)
     methods = [m.strip() for m in a.methods.split(",") if m.strip()]
     model = M.load("rider")
     settings = R.Settings(record_every=a.record_every)
-    truth = truth_params()
+    truth = truth_params(a.tau_d)
     entries = free_entries(a.case)
     base_spec = ParamSpec(entries, base=truth)
     true = np.asarray(base_spec.values(truth), np.float64)
@@ -254,7 +258,8 @@ def main(argv=None) -> int:
             f"matrix {t_info:.0f} s. 'wall': the whole fit_trials call, compiles included (fresh "
             "process; cold unless the compilation cache held them); 'search': its optimiser "
             "loop.", "",
-            "Truth: `default_params(delay=0.03, tau_act=0.01, tau_deact=0.04)`; start: each free "
+            f"Truth: `default_params(delay=0.03, tau_act=0.01, tau_deact=0.04, tau_d={a.tau_d:g})`"
+            "; start: each free "
             "value x1.3 / x0.7 alternately (clipped into the bounds). 'info. std': standard error "
             "from the Gauss-Newton information matrix at the truth (what the data can resolve); "
             "'std': the uncertainty the method reports (gradient: curvature at its optimum; "
@@ -265,8 +270,8 @@ def main(argv=None) -> int:
             f"`python experiments/identifiability.py {' '.join(sys.argv[1:])}`.", "",
         ])
         out.mkdir(parents=True, exist_ok=True)
-        (out / f"identifiability_{a.case}.md").write_text(text)
-        (out / f"identifiability_{a.case}.json").write_text(json.dumps(F._finite_or_none({
+        (out / f"identifiability_{tag}.md").write_text(text)
+        (out / f"identifiability_{tag}.json").write_text(json.dumps(F._finite_or_none({
             "device": device, "names": list(spec.names), "true": true.tolist(),
             "start": start.tolist(), "information_std": info_std.tolist(),
             "methods": {m: {"elapsed_s": v["elapsed_s"], **v["report"].to_dict()}

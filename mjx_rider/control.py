@@ -2,7 +2,17 @@
 
 Pure ``init``/``update`` pairs over small NamedTuple states. Beyond the paper: an optional yaw
 PID, a neural delay line (fractional, so the delay is differentiable), back-calculation
-anti-windup and baseline co-contraction per group.
+anti-windup, baseline co-contraction per group and an optional first-order filter on the
+derivative term (``tau_d``).
+
+Derivative filter: ``D_k = D_{k-1} + a (kd (e_k - e_{k-1}) / dt - D_{k-1})`` with
+``a = dt / (tau_d + dt)`` (backward-Euler discretisation of ``kd s / (tau_d s + 1)``);
+``tau_d = 0`` gives ``a = 1``, the unfiltered one-step difference. Why it matters for fitting:
+the delay line interpolates linearly between samples, which low-passes the delayed signal by an
+amount that depends on the fractional part of ``delay / dt``; the unfiltered derivative passes
+that difference on at full gain, so rollouts (and losses) zigzag in the delay with period ``dt``
+and a gradient in the delay sees the zigzag. A filter of a few ms removes the high frequencies
+where the interpolation's effect lives.
 
 Channels (``model.CHANNELS``): flexor PID on -pitch, extensor PID on +pitch (pitch + = head down),
 one rectified roll PID (+ roll = head to the right -> left rollers; - -> right rollers, as the
@@ -28,6 +38,7 @@ class ControllerState(NamedTuple):
     integ: jax.Array  # (4,) integrator of flexor, extensor, roll, yaw PIDs (activation units)
     prev: jax.Array  # (4,) previous error of each PID (for the derivative)
     delay: DelayLine
+    deriv: jax.Array  # (4,) filtered derivative term of each PID (activation units)
 
 
 def delay_init(length: int, first: jax.Array) -> DelayLine:
@@ -53,13 +64,21 @@ def controller_init(delay_steps: int, angles0: jax.Array) -> ControllerState:
         integ=jnp.zeros(4, angles0.dtype),
         prev=jnp.zeros(4, angles0.dtype),
         delay=delay_init(delay_steps + 2, angles0),
+        deriv=jnp.zeros(4, angles0.dtype),
     )
 
 
-def _pid_step(g: PID, e, integ, prev, dt, aw):
-    """PID in activation units; returns (saturated output, new integ). D on the error."""
-    raw = g.kp * e + integ + g.kd * (e - prev) / dt
-    sat = jnp.clip(raw, 0.0, 1.0)
+def _deriv(g: PID, e, prev, d_prev, dt, a):
+    """Filtered derivative term (module docstring); ``a = 1``: unfiltered, bit for bit."""
+    raw = g.kd * (e - prev) / dt
+    return jnp.where(a < 1.0, d_prev + a * (raw - d_prev), raw)
+
+
+def _pid_step(g: PID, e, integ, d, dt, aw, lo=0.0):
+    """PID in activation units; returns (output saturated to [lo, 1], new integ). D on the
+    error, ``d`` its (filtered) derivative term."""
+    raw = g.kp * e + integ + d
+    sat = jnp.clip(raw, lo, 1.0)
     integ = integ + dt * (g.ki * e + aw * (sat - raw))
     return sat, integ
 
@@ -74,11 +93,15 @@ def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt
     pitch, roll, yaw = sensed[0], sensed[1], sensed[2]
     err = jnp.stack([-pitch, pitch, roll, yaw])
     aw = p.antiwindup
-    uf, i0 = _pid_step(p.flexor, err[0], st.integ[0], st.prev[0], dt, aw)
-    ue, i1 = _pid_step(p.extensor, err[1], st.integ[1], st.prev[1], dt, aw)
+    a = dt / (jnp.maximum(p.tau_d, 0.0) + dt)
+    pids = (p.flexor, p.extensor, p.roll, p.yaw)
+    d = jnp.stack([_deriv(g, err[j], st.prev[j], st.deriv[j], dt, a)
+                   for j, g in enumerate(pids)])
+    uf, i0 = _pid_step(p.flexor, err[0], st.integ[0], d[0], dt, aw)
+    ue, i1 = _pid_step(p.extensor, err[1], st.integ[1], d[1], dt, aw)
     # Rectified roll/yaw: one PID with output in [-1, 1]; its sign picks the side.
-    ur, i2 = _signed_pid(p.roll, err[2], st.integ[2], st.prev[2], dt, aw)
-    uy, i3 = _signed_pid(p.yaw, err[3], st.integ[3], st.prev[3], dt, aw)
+    ur, i2 = _pid_step(p.roll, err[2], st.integ[2], d[2], dt, aw, lo=-1.0)
+    uy, i3 = _pid_step(p.yaw, err[3], st.integ[3], d[3], dt, aw, lo=-1.0)
     uy = uy * p.yaw_on
     out = jnp.stack(
         [
@@ -91,15 +114,8 @@ def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt
         ]
     )
     # Yaw: head turned left (+) -> muscles that turn it right (yaw_right channel) and vice versa.
-    new = ControllerState(integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line)
+    new = ControllerState(integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d)
     return new, out * p.feedback
-
-
-def _signed_pid(g: PID, e, integ, prev, dt, aw):
-    raw = g.kp * e + integ + g.kd * (e - prev) / dt
-    sat = jnp.clip(raw, -1.0, 1.0)
-    integ = integ + dt * (g.ki * e + aw * (sat - raw))
-    return sat, integ
 
 
 def excitation(p: RiderParams, channels: jax.Array, channel_mask, group_mask) -> jax.Array:

@@ -40,6 +40,7 @@ class RiderParams(NamedTuple):
     strength: jax.Array  # scale on every muscle's maximum isometric force
     passive_stiffness: jax.Array  # scale on the neck's passive stiffness and damping
     antiwindup: jax.Array  # 1/s, back-calculation gain of every PID integrator
+    tau_d: jax.Array  # s, first-order filter on every PID's derivative term (0: none, the paper)
     recruit: jax.Array  # (2, 5) extra, bilateral recruitment of each group by the flexor (row 0)
     # and extensor (row 1) PID outputs, beyond the paper (which uses only the pure flexor and
     # extensor groups: recruit = 0). E.g. recruit[1, roll_ext] = 0.5 lets the pitch PID also
@@ -75,6 +76,7 @@ def default_params(**overrides) -> RiderParams:
         strength=jnp.asarray(1.0, float),
         passive_stiffness=jnp.asarray(1.0, float),
         antiwindup=jnp.asarray(10.0, float),
+        tau_d=jnp.asarray(0.0, float),
         recruit=jnp.asarray(rec, float),
     )
     return p._replace(**{k: _as_leaf(p, k, v) for k, v in overrides.items()})

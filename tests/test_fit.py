@@ -11,7 +11,9 @@ errors of about 1.2, 2.3 and 1.4 % for the three, so 10 % is > 4 sigma.
 The delay sits on the 1 ms step grid (truth 30 ms, start 40 ms) on purpose: the delay line
 interpolates linearly between steps and the PID differentiates 1-step differences, so the outputs
 zigzag in the delay with period dt (the RMS of this trial is 0.52 deg at 29, 30 and 31 ms but 0.61
-at 29.5 and 30.5 ms): sub-step delays are a model artefact, not something to identify.
+at 29.5 and 30.5 ms): sub-step delays are a model artefact, not something to identify. A PID
+derivative filter (``tau_d``, mjx_rider/control.py) removes the zigzag
+(experiments/delay_zigzag.py); this test keeps the paper's unfiltered PID.
 
 Measured on 2 shared CPU cores, float64: one rollout of the 800-step trial 2-3 s, one gradient
 step (forward + reverse) ~4 s, compiling the gradient ~2 min (the persistent compilation cache,

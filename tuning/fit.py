@@ -26,6 +26,11 @@ per trial for the fit and held-out trials separately, one PNG per trial and ``re
 (its ``"params"`` key is ``mjx_rider.params.to_dict``, so ``mjx-rider simulate --params`` and
 ``ParamSpec.warm_start`` read it).
 
+Delay by gradient: with the paper's unfiltered PID derivative (``tau_d = 0``) the tracking loss
+has a local minimum at every whole step ``dt`` of delay (experiments/delay_zigzag.py), so a
+gradient fit of ``delay`` only works from within half a step of the answer; give the base
+parameters a derivative filter (``tau_d`` ~ 5 ms) or use CMA-ES.
+
 Uncertainty:
 
 * ``gradient``: Gauss-Newton curvature of the least-squares tracking loss at the optimum,

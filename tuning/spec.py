@@ -13,7 +13,7 @@ Names are paths into ``RiderParams`` (the fields and shapes are read from ``defa
 
 * ``"<pid>.<gain>"`` for ``pid`` in flexor, extensor, roll, yaw and ``gain`` in kp, ki, kd;
 * a scalar field: ``"delay"``, ``"tau_act"``, ``"tau_deact"``, ``"strength"``,
-  ``"passive_stiffness"``, ``"antiwindup"``;
+  ``"passive_stiffness"``, ``"antiwindup"``, ``"tau_d"``;
 * one entry of an array field: ``"cocontraction[1]"`` or ``"cocontraction.extensor"`` (groups as
   :data:`mjx_rider.model.GROUPS`), ``"recruit[1, 3]"`` or ``"recruit.extensor.roll_ext"`` (row:
   the flexor/extensor PID); a whole field or row (``"cocontraction"``, ``"recruit.extensor"``)
