@@ -95,8 +95,7 @@ def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt
     aw = p.antiwindup
     a = dt / (jnp.maximum(p.tau_d, 0.0) + dt)
     pids = (p.flexor, p.extensor, p.roll, p.yaw)
-    d = jnp.stack([_deriv(g, err[j], st.prev[j], st.deriv[j], dt, a)
-                   for j, g in enumerate(pids)])
+    d = jnp.stack([_deriv(g, err[j], st.prev[j], st.deriv[j], dt, a) for j, g in enumerate(pids)])
     uf, i0 = _pid_step(p.flexor, err[0], st.integ[0], d[0], dt, aw)
     ue, i1 = _pid_step(p.extensor, err[1], st.integ[1], d[1], dt, aw)
     # Rectified roll/yaw: one PID with output in [-1, 1]; its sign picks the side.

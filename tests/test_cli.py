@@ -145,3 +145,49 @@ def test_tune_bad_arguments(tmp_path, capsys, args, where):
     line = _error_line(capsys)
     for w in where:
         assert w in line
+
+
+@pytest.mark.slow
+def test_tune_cmaes_end_to_end_against_direct_rollouts(tmp_path):
+    """`mjx-rider tune` (tiny CMA-ES, 3-gain ZN grid, 1.3 s of braking) writes its run folder;
+    the comparison's objectives equal the objective of plain single rollouts of the reported
+    ZN and tuned parameters, and the ZN gains follow the classic rule from the reported Ku/Tu.
+    ~5-10 min on 2 CPU cores (the evaluator passes the model as an argument: slow on CPU)."""
+    from mjx_rider import params as rp
+    from mjx_rider import rollout as ro
+    from mjx_rider import scenarios as sc
+    from mjx_rider.model import load
+    from tuning.objectives import Objective
+    from tuning.zn import zn_gains
+
+    base = tmp_path / "plant.json"
+    rp.save(base, rp.default_params(delay=0.025, tau_act=0.01, tau_deact=0.04))
+    out = tmp_path / "tune"
+    args = ["tune", "--method", "cmaes", "--scenarios", "braking_0.4g", "--duration", "1.3",
+            "--base", str(base), "--objective", "upright_rms=1,effort=0.1,activation_rate=0.1",
+            "--popsize", "4", "--generations", "2", "--zn-points", "3", "--zn-duration", "0.4",
+            "--no-progress", "--out", str(out)]
+    assert cli.main(args) == 0
+    for f in ("manifest.json", "zn.json", "result.json", "comparison.json", "comparison.md",
+              "comparison.png"):
+        assert (out / f).is_file(), f
+    comp = json.loads((out / "comparison.json").read_text())
+    result = json.loads((out / "result.json").read_text())
+    zn = json.loads((out / "zn.json").read_text())
+    for loop in ("flexor", "extensor", "roll"):
+        lp = zn["loops"][loop]
+        if lp["found"]:
+            kp, ki, kd = zn_gains(lp["ku"], lp["tu"])
+            assert zn["params"][loop] == pytest.approx({"kp": kp, "ki": ki, "kd": kd}, rel=1e-6)
+    m = load()
+    s = sc.get("braking_0.4g", m.dt).truncated(1.3)
+    settings = ro.Settings(record_every=10)
+    f = jax.jit(ro.make_rollout(m, settings))
+    obj = Objective({"upright_rms": 1.0, "effort": 0.1, "activation_rate": 0.1}, t_from=0.0)
+    for key, d in (("zn", zn["params"]), ("ours", result["params"])):
+        r = f(ro.put_model(m), rp.from_dict(d), s.drive())
+        want = float(obj(r.out, r.status, t_offset=s.t[0], smooth=False))
+        assert comp["scenarios"]["braking_0.4g"][key]["objective"] == pytest.approx(want, rel=1e-6)
+    assert cli.main([*args, "--resume"]) == 0  # a finished run resumes to the same result
+    again = json.loads((out / "result.json").read_text())
+    assert again["params"] == result["params"]
