@@ -91,6 +91,7 @@ from __future__ import annotations
 import csv
 import difflib
 import hashlib
+import json
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -156,6 +157,18 @@ class InputError(ValueError):
         elif column is not None:
             where.append("columns " + ", ".join(f"'{c}'" for c in column))
         super().__init__(f"{', '.join(where)}: {detail}" if where else detail)
+
+
+def read_json(path: str | Path, what: str = "JSON"):
+    """The parsed content of a JSON file; a missing file or bad JSON is an :class:`InputError`
+    naming the file (``"<path>: no such <what> file"`` / ``"... not valid JSON (line n: ...)"``)."""
+    path = Path(path)
+    try:
+        return json.loads(path.read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such {what} file") from None
+    except json.JSONDecodeError as e:
+        raise InputError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
 
 
 def _show(value: str) -> str:

@@ -16,7 +16,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_rider.csvio import InputError
+from mjx_rider.csvio import InputError, read_json
 from mjx_rider.model import GROUPS
 
 
@@ -132,12 +132,7 @@ def save(path: str | Path, p: RiderParams) -> None:
 
 def load(path: str | Path) -> RiderParams:
     path = Path(path)
-    try:
-        d = json.loads(path.read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such parameter file") from None
-    except json.JSONDecodeError as e:
-        raise InputError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
+    d = read_json(path, "parameter")
     if not isinstance(d, dict):
         raise InputError(f"{path}: expected a JSON object of parameters")
     if "params" in d and isinstance(d["params"], dict):  # a result file of `tune`/`fit`

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mjx_rider.csvio import InputError
+from mjx_rider.csvio import InputError, read_json
 
 SEARCH_DIR = "search"
 ZN_FILE = "zn.json"
@@ -274,10 +274,7 @@ def _zn(a, model, base, run, log):
 
     src = Path(a.zn) if a.zn else (run.path / ZN_FILE if a.resume else None)
     if src is not None and src.exists():
-        try:
-            d = json.loads(src.read_text())
-        except json.JSONDecodeError as e:
-            raise InputError(f"{src}: not valid JSON (line {e.lineno}: {e.msg})") from None
+        d = read_json(src, "ZN result")
         if not isinstance(d, dict) or "params" not in d:
             raise InputError(f"{src}: not a ZN result (no 'params' key)")
         log(f"ZN baseline loaded from {src}")

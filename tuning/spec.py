@@ -39,7 +39,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider import params as rp
-from mjx_rider.csvio import InputError
+from mjx_rider.csvio import InputError, read_json
 from mjx_rider.model import GROUPS
 from mjx_rider.params import PID, RiderParams
 
@@ -390,14 +390,7 @@ class ParamSpec:
 
     @classmethod
     def load(cls, path: str | Path) -> ParamSpec:
-        path = Path(path)
-        try:
-            d = json.loads(path.read_text())
-        except FileNotFoundError:
-            raise InputError(f"{path}: no such spec file") from None
-        except json.JSONDecodeError as e:
-            raise InputError(f"{path}: not valid JSON (line {e.lineno}: {e.msg})") from None
-        return cls.from_dict(d, source=str(path))
+        return cls.from_dict(read_json(path, "spec"), source=str(Path(path)))
 
     def warm_start(self, result, update_base: bool = False) -> ParamSpec:
         """A copy whose inits are the free values of an earlier result.
@@ -410,12 +403,7 @@ class ParamSpec:
         source = "result"
         if isinstance(result, (str, Path)):
             source = str(result)
-            try:
-                result = json.loads(Path(result).read_text())
-            except FileNotFoundError:
-                raise InputError(f"{source}: no such result file") from None
-            except json.JSONDecodeError as e:
-                raise InputError(f"{source}: not valid JSON (line {e.lineno}: {e.msg})") from None
+            result = read_json(result, "result")
         if not isinstance(result, dict):
             raise InputError(f"{source}: expected a JSON object")
         d = result.get("params", result)
