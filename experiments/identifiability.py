@@ -133,20 +133,8 @@ def information_std(model, spec, truth, prepared, settings, noise, pad_to=None):
     from tuning import fit as F
 
     z = np.asarray(spec.from_params(truth), np.float64)
-    h = 1e-3 if jnp.zeros(()).dtype == jnp.float64 else 1e-2
-    scen = [pt.scenario for pt in prepared]
-
-    def res(zz):
-        p = spec.to_params(jnp.asarray(zz, jnp.zeros(()).dtype))
-        return F._residuals(prepared, F.simulate_scenarios(model, settings, scen, p,
-                                                           pad_to=pad_to))
-
-    cols = []
-    for j in range(spec.dim):
-        e = np.zeros(spec.dim)
-        e[j] = h
-        cols.append((res(z + e) - res(z - e)) / (2 * h))
-    Jz = np.stack(cols, 1)
+    h = np.full(spec.dim, 1e-3 if jnp.zeros(()).dtype == jnp.float64 else 1e-2)
+    Jz = F.residual_jacobian(spec, z, h, model, settings, prepared, pad_to=pad_to)
     Jv = np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(jnp.asarray(z)))
     cov_z = np.linalg.pinv(Jz.T @ Jz / noise**2)
     cov = Jv @ cov_z @ Jv.T
@@ -212,11 +200,11 @@ def main(argv=None) -> int:
     lead_in = lead.pop()
     holdout = [n for n, r in roles.items() if r == "holdout"]
     fit_names = [n for n, r in roles.items() if r == "fit"]
-    prepared = [F.prepare_trial(model, t, settings, lead_in) for t in trials
-                if t.name in fit_names]
+    prepared_all = [F.prepare_trial(model, t, settings, lead_in) for t in trials]
+    prepared = [pt for pt in prepared_all if pt.name in fit_names]
     t0 = time.perf_counter()
     # padded as fit_trials pads its curvature rollouts (all trials' longest): shared compile
-    pad_all = max(F.prepare_trial(model, t, settings, lead_in).scenario.steps for t in trials)
+    pad_all = max(pt.scenario.steps for pt in prepared_all)
     info_std = information_std(model, base_spec, truth, prepared, settings, a.noise, pad_all)
     t_info = time.perf_counter() - t0
     print("information-matrix standard errors at the truth:",

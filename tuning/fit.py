@@ -372,6 +372,28 @@ def delta_method(spec: ParamSpec, z, cov_z) -> tuple[np.ndarray, np.ndarray, np.
     return v, cov, std
 
 
+def residual_jacobian(spec: ParamSpec, z, h, model: RiderModel, settings: ro.Settings,
+                      prepared: Sequence[PreparedTrial], batched: bool | None = None,
+                      pad_to: int | None = None) -> np.ndarray:
+    """``d residuals / d z`` (N, dim) of the pooled tracking residuals of ``prepared`` at ``z``
+    by central secants of the rollouts, ``+-h[j]`` in coordinate ``j`` (2 dim rollouts of all
+    trials, in the current default float dtype)."""
+    z = np.asarray(z, np.float64)
+    dtype = jnp.zeros(()).dtype
+    scen = [pt.scenario for pt in prepared]
+
+    def res(zz):
+        p = spec.to_params(jnp.asarray(zz, dtype))
+        return _residuals(prepared, simulate_scenarios(model, settings, scen, p, batched, pad_to))
+
+    cols = []
+    for j in range(spec.dim):
+        e = np.zeros(spec.dim)
+        e[j] = h[j]
+        cols.append((res(z + e) - res(z - e)) / (2 * h[j]))
+    return np.stack(cols, 1)
+
+
 def _curvature(spec, z, r0, model, settings, prepared, batched, dtype, pad_to):
     """Gauss-Newton curvature of the pooled mean squared error (module docstring).
 
@@ -384,7 +406,6 @@ def _curvature(spec, z, r0, model, settings, prepared, batched, dtype, pad_to):
     from tuning.gradient import curvature_uncertainty
 
     z = np.asarray(z, np.float64)
-    scen = [pt.scenario for pt in prepared]
     dvdz = np.diag(np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(
         jnp.asarray(z, dtype)), np.float64))
     h = np.full(spec.dim, 1e-2)
@@ -392,16 +413,7 @@ def _curvature(spec, z, r0, model, settings, prepared, batched, dtype, pad_to):
         if name == "delay" and dvdz[j] > 0:
             h[j] = max(h[j], model.dt / dvdz[j])
 
-    def res(zz):
-        p = spec.to_params(jnp.asarray(zz, dtype))
-        return _residuals(prepared, simulate_scenarios(model, settings, scen, p, batched, pad_to))
-
-    cols = []
-    for j in range(spec.dim):
-        e = np.zeros(spec.dim)
-        e[j] = h[j]
-        cols.append((res(z + e) - res(z - e)) / (2 * h[j]))
-    J = np.stack(cols, 1)
+    J = residual_jacobian(spec, z, h, model, settings, prepared, batched, pad_to)
     N = r0.size
     H = jnp.asarray(2.0 / N * J.T @ J)
     m0 = float(np.mean(r0**2))
