@@ -319,6 +319,17 @@ def build(helmet_mass: float = 0.0, with_multifidus: bool = True) -> tuple[str, 
             for b, js in joints.items()
             for a, j in js.items()
         },
+        # HYOID's intervertebral joint centres (world, neutral posture) and each level's share of
+        # its driver coordinate: reference points for strength (C7-T1, occipital condyles = C1-skull)
+        # and the series combination of per-level passive data (mjx_rider.strength / .passive).
+        "levels": {
+            lv.name: {
+                "center": (lv.center + offset).tolist(),
+                "driver": lv.driver,
+                "ratio": {a: float(r) for a, r in lv.ratio.items()},
+            }
+            for lv in h.levels
+        },
         "anthropometry": {
             "head_mass": HEAD_MASS,
             "torso_mass": TORSO_MASS,
