@@ -160,7 +160,15 @@ def test_jit_vmap_and_row_major_input():
 
 @pytest.mark.parametrize(
     "p, r, y",
-    [(0, 0, 0), (89.999, 3, -2), (90, 0, 0), (90, 10, 20), (-90, -5, 0), (170, 0, 0), (45, 60, 170)],
+    [
+        (0, 0, 0),
+        (89.999, 3, -2),
+        (90, 0, 0),
+        (90, 10, 20),
+        (-90, -5, 0),
+        (170, 0, 0),
+        (45, 60, 170),
+    ],
 )
 def test_gradients_finite_and_exact(p, r, y):
     """d(angles)/d(angles) through compose -> head_orientation is the identity (incl. 90 deg)."""
