@@ -13,8 +13,10 @@ neck*) explains the choices.
    C4-C3 times HYOID's ratio of the two levels' shares of the lower pitch coordinate
    (``rider_meta.json`` ``level_ratios``: 0.110 / 0.165). The end-of-range angle ``theta`` of each
    side is the series angle at 3.5 N m (the tests' largest moment); ``k0`` (shared by both sides)
-   and ``beta`` are least-squares fits to the 0.5..3.5 N m points, with ``beta theta >= 2`` (the
-   moment keeps rising steeply past the data: facets and ligaments near their end).
+   and ``beta`` are least-squares fits to the 0.5..3.5 N m points, with ``beta theta >= 3`` (the
+   moment keeps rising steeply past the data, facets and ligaments near their end: an e-fold
+   per third of the end angle at most; the lower joint's extension data alone would give an
+   almost linear curve that lets a passive head hyperextend far past the volunteers' range).
 2. Shape, lateral bending / axial rotation (no segment data): the joint's flexion/extension
    curve in normalised form (``k0 theta / m_end`` and ``beta theta``, mean of the two sides), with
    end-of-range angles in proportion to HYOID's coordinate ranges.
@@ -33,8 +35,9 @@ neck*) explains the choices.
 4. Damping: Peng, Hain & Peterson 1996 (Biol Cybern 75:309, abstract): without reflexes the
    head-neck (horizontal plane) is a second-order underdamped system with a 5.2 dB resonant peak
    at 2.1 Hz -> damping ratio 0.29 (peak 1/(2 zeta sqrt(1-zeta^2)) = 10^(5.2/20)). Damping is
-   stiffness-proportional per dof (c = gamma K_kk about the passive rest posture with gravity);
-   gamma is solved so the yaw mode has zeta = 0.29, and checked with a native-MuJoCo simulation.
+   stiffness-proportional per dof (c = gamma_axis K_kk about the passive rest posture with
+   gravity); gamma_yaw is solved so the yaw mode has zeta = 0.29, and the pitch and roll modes
+   get the same ratio (assumption); checked with a native-MuJoCo simulation.
 """
 
 from __future__ import annotations
@@ -65,7 +68,7 @@ OUT_PARAMS = HERE / "passive_data" / "calibrated.json"
 M_GRID = np.arange(0.5, 3.51, 0.5)  # N m, the table's columns
 M_ROM = 10.0  # N m (McGill et al. 1994)
 FERRARIO = {"flexion_extension": (130.0, 20.0), "lateral": (77.0, 12.0), "axial": (155.0, 14.0)}
-B_MIN = 2.0  # beta * theta >= 2
+B_MIN = 3.0  # beta * theta >= 3
 K_MIN = 1.0  # N m/rad, stability margin of the upright passive neck (lowest eigenvalue)
 THETA_TONE = 0.2  # rad, saturation angle of the tone stiffness
 PENG_PEAK_DB, PENG_HZ = 5.2, 2.1
@@ -265,21 +268,60 @@ def stabilise(neck, P, bias):
 
 
 def calibrate_damping(neck, P, bias):
+    """Stiffness-proportional damping per axis, c_k = gamma_axis K_kk (K about the rest posture).
+
+    One gamma for all dofs is solved so the most yaw-dominated mode has Peng et al.'s damping
+    ratio; then the pitch dofs' gamma so the slow head-neck pitch mode has the same ratio (no
+    pitch-plane data of the kind: an assumption, stated in the README).
+    """
     zeta_t = zeta_from_peak(PENG_PEAK_DB)
     p0 = make(P, bias=bias)
     q_rest, ok = ps.rest_posture(neck, p0)
     _, K, _ = ps.linear_modes(neck, p0, q_rest)
     kdiag = np.clip(np.diag(K), 0.1, None)
+    axes = ("pitch", "roll", "yaw")
+    cols = {a: [NECK_DOFS.index(f"neck_{a}"), NECK_DOFS.index(f"head_{a}")] for a in axes}
+    mask = {a: np.isin(np.arange(len(NECK_DOFS)), cols[a]).astype(float) for a in axes}
 
-    def yaw_mode(gamma):
-        modes, *_ = ps.linear_modes(neck, make(P, gamma * kdiag, bias), q_rest)
-        yi = [NECK_DOFS.index("neck_yaw"), NECK_DOFS.index("head_yaw")]
-        best = max(modes, key=lambda md: md["shape"][yi].sum() / md["shape"].sum())
-        return best, modes
+    def damping(g):
+        return kdiag * sum(g[a] * mask[a] for a in axes)
 
-    gamma = brentq(lambda g: yaw_mode(g)[0]["zeta"] - zeta_t, 1e-4, 0.2, xtol=1e-6)
-    best, modes = yaw_mode(gamma)
-    return gamma * kdiag, gamma, zeta_t, q_rest, ok, best, modes, K
+    def mode_of(modes, a):
+        cands = [md for md in modes if md["shape"][cols[a]].sum() / md["shape"].sum() > 0.5]
+        return min(cands, key=lambda md: md["freq_hz"]) if cands else None
+
+    def share(md, a):
+        return md["shape"][cols[a]].sum() / md["shape"].sum()
+
+    def modes_for(gg):
+        return ps.linear_modes(neck, make(P, damping(gg), bias), q_rest)[0]
+
+    # 1. one gamma for every dof: the most yaw-dominated mode gets Peng's ratio
+    def f_yaw(x):
+        modes = modes_for(dict.fromkeys(axes, x))
+        return max(modes, key=lambda md: share(md, "yaw"))["zeta"] - zeta_t
+
+    g0 = brentq(f_yaw, 1e-4, 0.2, xtol=1e-6)
+    g = dict.fromkeys(axes, g0)
+
+    # 2. pitch dofs: the slow head-neck pendulum mode gets the same ratio
+    def f_pitch(x):
+        modes = [md for md in modes_for(dict(g, pitch=x)) if share(md, "pitch") > 0.5]
+        return min(modes, key=lambda md: md["freq_hz"])["zeta"] - zeta_t if modes else 1.0
+
+    try:
+        g["pitch"] = brentq(f_pitch, g0, 20 * g0, xtol=1e-6)
+    except ValueError:
+        pass  # already damped enough with g0
+    modes, *_ = ps.linear_modes(neck, make(P, damping(g), bias), q_rest)
+    return damping(g), g, zeta_t, q_rest, ok, mode_of(modes, "yaw"), modes, K
+
+
+def euler_margin(neck, p, q):
+    """dt * largest eigenvalue of M^-1 C: explicit damping is stable with Euler below ~2."""
+    _, _, M = ps.linear_modes(neck, p, q)
+    lam = np.linalg.eigvals(np.linalg.solve(M, np.diag(np.asarray(p.damping))))
+    return float(neck.m.opt.timestep * np.abs(lam).max())
 
 
 def plots(out: Path, rows, series, r23, neck, p, rom_rep, step):
@@ -418,11 +460,15 @@ def plots(out: Path, rows, series, r23, neck, p, rom_rep, step):
 
 
 def main(argv=None):
+    global B_MIN
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE.parent / "experiments/results/passive")
     ap.add_argument("--quick", action="store_true", help="coarser continuation, no plots")
     ap.add_argument("--no-write", action="store_true", help="do not rewrite calibrated.json")
+    ap.add_argument("--params-out", type=Path, default=OUT_PARAMS)
+    ap.add_argument("--bmin", type=float, default=3.0, help="lower bound of beta * theta")
     args = ap.parse_args(argv)
+    B_MIN = args.bmin
 
     model = load()
     neck = ps.Neck.from_model(model.mj, model.meta, NECK_DOFS)
@@ -453,7 +499,9 @@ def main(argv=None):
     )
     damping, gamma, zeta_t, q_rest, ok, _yaw, modes, _K = calibrate_damping(neck, P, bias)
     p = make(P, damping, bias)
-    print(f"4. damping: zeta target {zeta_t:.3f} (Peng 5.2 dB); gamma {gamma:.4f} s")
+    margin = euler_margin(neck, p, q_rest)
+    print(f"   explicit-damping step margin dt*max eig(M^-1 C) = {margin:.3f} (Euler: < 2)")
+    print(f"4. damping: zeta target {zeta_t:.3f} (Peng 5.2 dB); gamma (s) {gamma}")
     print(
         f"   rest posture with gravity (deg): {np.round(np.rad2deg(q_rest), 1).tolist()} "
         f"converged {ok}"
@@ -532,10 +580,10 @@ def main(argv=None):
         },
     }
     if not args.no_write:
-        OUT_PARAMS.write_text(
+        args.params_out.write_text(
             json.dumps({k: out[k] for k in ("dofs", "params", "sources")}, indent=1) + "\n"
         )
-        print(f"wrote {OUT_PARAMS}")
+        print(f"wrote {args.params_out}")
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "calibration.json").write_text(json.dumps(out, indent=1, default=float) + "\n")
     if not args.quick:

@@ -207,3 +207,10 @@ def test_release_matches_the_linearised_model_in_native_mujoco(neck, cal):
     yi = [NECK_DOFS.index("neck_yaw"), NECK_DOFS.index("head_yaw")]
     yaw = max(modes, key=lambda md: md["shape"][yi].sum() / md["shape"].sum())
     assert yaw["zeta"] == pytest.approx(0.287, abs=0.01)
+
+
+def test_damping_is_stable_with_the_models_euler_step(neck, cal):
+    """Explicit damping in qfrc_applied: semi-implicit Euler needs dt * eig(M^-1 C) < 2."""
+    _, _, M = ps.linear_modes(neck, cal, np.zeros(6))
+    lam = np.abs(np.linalg.eigvals(np.linalg.solve(M, np.diag(np.asarray(cal.damping))))).max()
+    assert neck.m.opt.timestep * lam < 2.0

@@ -1,0 +1,176 @@
+"""CPU compile and run time of the FULL rollout per neck-resolution variant (issue 9).
+
+    python experiments/neck_resolution/bench_compile.py --variants base2,v3_c1,v4 \\
+        --out experiments/results/neck_resolution
+
+Builds the variants (``models/build_variants.py``) into a temp folder, loads each as a
+``RiderModel`` (a copy of ``model.load`` with the variant's neck dofs), builds the rollout from
+``rollout_scratch.py`` (the package's rollout with the neck dofs taken from the model) and, in a
+FRESH Python process per variant with JAX's persistent compilation cache pointed at an empty
+folder, measures ``jit(...).lower(...).compile()`` (compile) and one run of the paper's 1.7 g sled
+(1 s lead-in + 8 s, 9000 steps of 1 ms, active, ``default_params``), twice: with the MJX model
+as a jit argument (``arg``: tuning, benchmarks and most tests) and closed over (``closed``:
+``mjx_rider.simulate`` / the CLI demo, where XLA folds the model in as constants). float32 (the
+rollout's default dtype on CPU), batch 1. Prints and writes JSON rows with the machine load.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ROOT = HERE.parents[1]
+
+
+def load_variant(xml: Path):
+    import mujoco
+    import numpy as np
+
+    from mjx_rider.model import CHANNELS, GROUPS, RiderModel
+
+    meta = json.loads(xml.with_name(xml.stem + "_meta.json").read_text())
+    mj = mujoco.MjModel.from_xml_path(str(xml))
+    mus = meta["muscles"]
+    qadr = {mj.joint(j).name: int(mj.jnt_qposadr[j]) for j in range(mj.njnt)}
+    vadr = {mj.joint(j).name: int(mj.jnt_dofadr[j]) for j in range(mj.njnt)}
+    d = mujoco.MjData(mj)
+    mujoco.mj_forward(mj, d)
+    arms = np.zeros((mj.ntendon, mj.nv))
+    mujoco.mju_sparse2dense(arms, d.ten_J, mj.ten_J_rownnz, mj.ten_J_rowadr, mj.ten_J_colind)
+    dofs = meta["neck_dofs"]
+    yaw_arm = sum(arms[:, vadr[k]] for k in dofs if k.endswith("_yaw"))
+    group = np.array([GROUPS.index(m["group"]) for m in mus])
+    channel = np.full(len(mus), -1)
+    for i, m in enumerate(mus):
+        g = m["group"]
+        if g in ("flexor", "extensor"):
+            channel[i] = CHANNELS.index(g)
+        elif g in ("roll_flex", "roll_ext"):
+            channel[i] = CHANNELS.index("roll_left" if m["side"] == "L" else "roll_right")
+        else:
+            channel[i] = CHANNELS.index("yaw_left" if yaw_arm[i] < 0 else "yaw_right")
+    M = np.zeros((mj.nv, mj.nv))
+    mujoco.mj_fullM(mj, d, M)
+    jm = meta["joints"]
+    return RiderModel(
+        mj=mj, path=xml, meta=meta, muscle_names=tuple(m["name"] for m in mus),
+        f0=np.array([m["f0"] for m in mus]), lopt=np.array([m["lopt"] for m in mus]),
+        lts=np.array([m["lts"] for m in mus]), pennation=np.array([m["pennation"] for m in mus]),
+        group=group, channel=channel, qadr=qadr, vadr=vadr,
+        neck_stiffness=np.array([jm[j]["stiffness"] for j in dofs]),
+        neck_damping=np.array([jm[j]["damping"] for j in dofs]),
+        neck_range=np.array([jm[j]["range"] for j in dofs]),
+        level_ratios={j: jm[j]["level_ratios"] for j in dofs},
+        head_body=mj.body("head").id, torso_body=mj.body("torso").id,
+        vehicle_mass=float(mj.body_subtreemass[mj.body("vehicle").id]),
+        vehicle_yaw_inertia=float(M[vadr["veh_yaw"], vadr["veh_yaw"]]),
+        torso_inertia=np.array([M[vadr[j], vadr[j]] for j in ("t1_pitch", "t1_roll")]),
+    )  # fmt: skip
+
+
+def measure(xml: Path) -> dict:
+    """Runs in the child process (empty cache set by the parent through the environment)."""
+    import jax
+
+    jax.config.update("jax_compilation_cache_dir", os.environ["BENCH_CACHE"])
+    import jax.numpy as jnp
+    import numpy as np
+
+    sys.path.insert(0, str(HERE))
+    import rollout_scratch as R
+
+    from mjx_rider import params, scenarios
+
+    t0 = time.perf_counter()
+    model = load_variant(xml)
+    mx = R.put_model(model)
+    drive = scenarios.get("sled", model.dt).drive()
+    drive = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), drive)
+    p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params.default_params())
+    roll = R.make_rollout(model)
+    t_setup = time.perf_counter() - t0
+    times = {}
+    # (a) model as an argument (tuning, benchmarks, most tests); (b) closed over (simulate/CLI)
+    for mode, fn, args in (
+        ("arg", jax.jit(roll), (mx, p, drive)),
+        ("closed", jax.jit(lambda p, d: roll(mx, p, d)), (p, drive)),
+    ):
+        t0 = time.perf_counter()
+        compiled = fn.lower(*args).compile()
+        tc = time.perf_counter() - t0
+        t0 = time.perf_counter()
+        res = compiled(*args)
+        jax.block_until_ready(res)
+        tr = time.perf_counter() - t0
+        times[mode] = (tc, tr, res)
+    res = times["closed"][2]
+    head = np.asarray(res.out.head)
+    return {
+        "variant": xml.stem,
+        "neck_dofs": len(model.meta["neck_dofs"]),
+        "nv": int(model.mj.nv),
+        "nbody": int(model.mj.nbody),
+        "muscles": len(model.muscle_names),
+        "setup_s": round(t_setup, 2),
+        "compile_s_arg": round(times["arg"][0], 2),
+        "run_s_arg": round(times["arg"][1], 2),
+        "compile_s_closed": round(times["closed"][0], 2),
+        "run_s_closed": round(times["closed"][1], 2),
+        "steps_per_s_closed": round(9000 / times["closed"][1]),
+        "status": int(res.status),
+        "max_abs_pitch_deg": float(np.nanmax(np.abs(head[:, 0]))),
+        "loadavg_after": os.getloadavg(),
+        "jax": jax.__version__,
+        "device": str(jax.devices()[0]),
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--variants", default="base2,v3_c1,v3_mid,v4")
+    ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/neck_resolution")
+    ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        print("RESULT " + json.dumps(measure(args.child)), flush=True)
+        return
+    sys.path.insert(0, str(ROOT / "models"))
+    from build_variants import build_variant
+
+    args.out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for name in args.variants.split(","):
+            xml, meta = build_variant(name)
+            path = Path(tmp) / f"{name}.xml"
+            path.write_text(xml)
+            path.with_name(f"{name}_meta.json").write_text(json.dumps(meta))
+            cache = Path(tmp) / f"cache_{name}"
+            cache.mkdir()
+            env = dict(os.environ, BENCH_CACHE=str(cache), JAX_PLATFORMS="cpu")
+            load0 = os.getloadavg()
+            t0 = time.perf_counter()
+            out = subprocess.run([sys.executable, __file__, "--child", str(path)], env=env,
+                                 capture_output=True, text=True)  # fmt: skip
+            wall = time.perf_counter() - t0
+            line = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
+            if not line:
+                print(out.stdout[-2000:], out.stderr[-4000:])
+                continue
+            row = json.loads(line[0][7:])
+            row.update(wall_s=round(wall, 1), loadavg_before=load0,
+                       dropped=[x["name"] for x in meta["excluded_muscles"]])  # fmt: skip
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            (args.out / "compile_times.json").write_text(json.dumps(rows, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

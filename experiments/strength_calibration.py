@@ -1,0 +1,199 @@
+"""All-joint isometric strength of the rider against Fice et al. 2014, group strength scales, and
+what the paper's 1.7 g sled asks of the pure flexors (issue 9, item 5).
+
+    python experiments/strength_calibration.py [--model models/rider.xml] [--out DIR]
+
+Native MuJoCo + SciPy (seconds). Prints Markdown tables and writes ``strength.json`` /
+``strength.md`` in ``--out`` (default ``experiments/results/strength``).
+
+* Strength: ``mjx_rider.strength`` with a pure moment on the head (every joint carries it), the
+  neutral posture, tared load (no gravity, no passive muscle force), HYOID's F0 times the group
+  scales. Targets: Fice, Siegmund & Blouin 2014 (Ann Biomed Eng, doi 10.1007/s10439-014-1046-0,
+  abstract): 30 +- 6, 51 +- 11, 32 +- 9, 13 +- 5 N m (9 men).
+* Group scales: minimise sum_dir ((M - mean) / SD)^2 + LAMBDA sum_g ln(s_g)^2 over the five
+  groups' scales in [0.5, 2] (Nelder-Mead on ln s): the smallest change of HYOID's F0 that puts
+  the model on the volunteers' means.
+* 1.7 g: the generalised force of +1.7 g forward acceleration + gravity on the neck dofs at the
+  upright neutral posture (MuJoCo ``qfrc_bias`` with gravity (-1.7 g, 0, -1 g)), the moment about
+  C7-T1 it means, and the activation it needs: (a) of the pure flexors alone with free
+  individual activations (LP: minimise the largest activation), (b) of the pure flexor group
+  at one uniform activation per joint (the paper's group channel), (c) of all muscles.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import mujoco
+import numpy as np
+from scipy.optimize import linprog, minimize
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from mjx_rider import strength as S  # noqa: E402
+from mjx_rider.model import GROUPS  # noqa: E402
+
+LAMBDA = 0.5  # weight of the prior ln(s)^2 (a scale of 2 costs as much as 0.6 SD)
+G = 9.81
+
+
+def table(m, meta, scales=None, **kw):
+    return S.strength_table(m, meta, scales=scales, **kw)
+
+
+def calibrate(m, meta):
+    def cost(x):
+        sc = dict(zip(GROUPS, np.exp(np.clip(x, np.log(0.5), np.log(2.0)))))
+        z = S.within_sd(table(m, meta, sc)["principal"])
+        return sum(v * v for v in z.values()) + LAMBDA * float(np.sum(x * x))
+
+    best = minimize(
+        cost,
+        np.zeros(len(GROUPS)),
+        method="Nelder-Mead",
+        options={"xatol": 1e-3, "fatol": 1e-4, "maxiter": 800},
+    )
+    sc = dict(zip(GROUPS, np.exp(np.clip(best.x, np.log(0.5), np.log(2.0)))))
+    return sc, best.fun
+
+
+def sled_demand(m, meta, geo, accel_g=1.7):
+    """Generalised force of the 1.7 g sled on the neck dofs + its moment about C7-T1."""
+    m2 = mujoco.MjModel.from_xml_path(meta["_path"])
+    m2.opt.gravity[:] = [-accel_g * G, 0.0, -G]  # forward acceleration = backward inertial load
+    d2 = mujoco.MjData(m2)
+    mujoco.mj_forward(m2, d2)
+    tau = -np.array(d2.qfrc_bias)[geo.dof_idx]  # load on the neck dofs (N m)
+    # moment about C7-T1 of the inertial + gravity forces on the head and neck bodies
+    c7 = np.asarray(meta["levels"]["spine-cerv7"]["center"])
+    torso = m2.body("torso").id
+    mom = np.zeros(3)
+    for b in range(m2.nbody):
+        anc, inside = b, False
+        while anc > 0:
+            anc = m2.body_parentid[anc]
+            if anc == torso:
+                inside = True
+                break
+        if inside:
+            mom += np.cross(d2.xipos[b] - c7, m2.body_mass[b] * m2.opt.gravity)
+    return tau, mom
+
+
+def flexor_need(geo, tau, groups=("flexor",), uniform=False):
+    """Largest activation needed to balance ``tau`` (muscles of ``groups`` only), or per-joint
+    uniform-activation ratios."""
+    sel = np.isin(geo.groups, groups)
+    Gm = -(geo.arms * geo.fmax[:, None]).T  # (ndof, nmus)
+    if uniform:
+        cap = Gm[:, sel].sum(axis=1)
+        return {
+            k: float(-tau[i] / cap[i]) if abs(cap[i]) > 1e-9 else float("nan")
+            for i, k in enumerate(geo.dofs)
+            if abs(tau[i]) > 1e-6
+        }
+    n = len(geo.names)
+    # variables: a (n), t; minimise t; G a = -tau; 0 <= a_i <= t (sel), a_i = 0 (others)
+    c = np.zeros(n + 1)
+    c[-1] = 1.0
+    A_eq = np.hstack([Gm, np.zeros((len(geo.dofs), 1))])
+    A_ub = np.zeros((int(sel.sum()), n + 1))
+    for r, i in enumerate(np.where(sel)[0]):
+        A_ub[r, i] = 1.0
+        A_ub[r, -1] = -1.0
+    bounds = [(0.0, 1.0) if s else (0.0, 0.0) for s in sel] + [(0.0, 1.0)]
+    res = linprog(
+        c, A_ub=A_ub, b_ub=np.zeros(len(A_ub)), A_eq=A_eq, b_eq=-tau, bounds=bounds, method="highs"
+    )
+    return float(res.x[-1]) if res.status == 0 else float("nan")
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--model", type=Path, default=ROOT / "models/rider.xml")
+    ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/strength")
+    args = ap.parse_args(argv)
+    m = mujoco.MjModel.from_xml_path(str(args.model))
+    meta = json.loads(args.model.with_name(args.model.stem + "_meta.json").read_text())
+    meta["_path"] = str(args.model)
+    geo = S.geometry(m, meta)
+    lowest = [k for k in geo.dofs if k.split("_")[0] == geo.dofs[0].split("_")[0]]
+    t_one = table(m, meta, balance=lowest)
+    t0 = table(m, meta)
+    sc, _cost = calibrate(m, meta)
+    t1 = table(m, meta, sc)
+    tf = {ref: table(m, meta, load="force", ref=ref) for ref in ("c7_t1", "occipital_condyles")}
+    md = ["## All-joint isometric strength (pure moment on the head, neutral, N m)", ""]
+    md.append(
+        S.format_table(
+            {"lowest joint only": t_one, "all joints, HYOID F0": t0, "all joints, group scales": t1}
+        )
+    )
+    md += [
+        "",
+        "Group scales (x HYOID F0): " + ", ".join(f"{g} {v:.2f}" for g, v in sc.items()),
+        "",
+        "z = (model - mean)/SD, scaled: "
+        + ", ".join(f"{k} {v:+.2f}" for k, v in S.within_sd(t1["principal"]).items()),
+        "",
+        "Force at the head's centre of mass, moment about C7-T1 / the occipital condyles "
+        "(sensitivity to the load model; lateral/axial force cases are ill-posed, see "
+        "strength.py):",
+        "",
+        S.format_table({"force, C7-T1": tf["c7_t1"], "force, OC": tf["occipital_condyles"]}),
+    ]
+    tau, mom = sled_demand(m, meta, geo)
+    need_lp = flexor_need(geo, tau)
+    need_uni = flexor_need(geo, tau, uniform=True)
+    need_all = flexor_need(geo, tau, groups=tuple(GROUPS))
+    sc_f = sc["flexor"]
+    flex_only = table(m, meta, {g: (sc[g] if g == "flexor" else 0.0) for g in GROUPS})
+    md += [
+        "",
+        "## +1.7 g sled, upright (static)",
+        "",
+        "- load on the neck dofs (N m, + flexion): "
+        + ", ".join(f"{k} {v:+.2f}" for k, v in zip(geo.dofs, tau)),
+        f"- moment of head + neck weight and inertia about C7-T1: {mom[1]:+.1f} N m "
+        f"(extension); Fice flexion strength 30 +- 6 N m -> {abs(mom[1]) / 30:.0%} of the "
+        f"mean, {abs(mom[1]) / 24:.0%} of mean - 1 SD",
+        f"- pure flexors alone (HYOID F0), best individual activations: max activation "
+        f"{need_lp:.2f}; with the group scale {sc_f:.2f}: {need_lp / sc_f:.2f}",
+        "- pure flexor group at one uniform activation per joint: "
+        + ", ".join(f"{k} {v:.2f}" for k, v in need_uni.items()),
+        f"- all muscles, best activations: max activation {need_all:.2f}",
+        f"- all-joint flexion strength of the pure flexors alone (scaled): "
+        f"{flex_only['principal']['flexion']:.1f} N m",
+    ]
+    text = "\n".join(md)
+    print(text)
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "strength.md").write_text(text + "\n")
+    out = {
+        "model": str(args.model.relative_to(ROOT))
+        if args.model.is_relative_to(ROOT)
+        else str(args.model),
+        "unscaled": {k: t0[k] for k in ("directions", "principal", "ratio_ext_flex")},
+        "lowest_joint_only": {k: t_one[k] for k in ("directions", "principal", "ratio_ext_flex")},
+        "scales": sc,
+        "scaled": {k: t1[k] for k in ("directions", "principal", "ratio_ext_flex")},
+        "z_scaled": S.within_sd(t1["principal"]),
+        "force_load": {r: {k: v[k] for k in ("directions", "principal")} for r, v in tf.items()},
+        "sled_1p7g": {
+            "tau": dict(zip(geo.dofs, tau.tolist())),
+            "moment_c7t1": mom.tolist(),
+            "flexors_lp_max_activation": need_lp,
+            "flexors_uniform": need_uni,
+            "all_muscles_lp_max_activation": need_all,
+            "flexor_only_strength": flex_only["principal"],
+        },
+    }
+    (args.out / "strength.json").write_text(json.dumps(out, indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
