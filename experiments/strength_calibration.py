@@ -10,9 +10,9 @@ Native MuJoCo + SciPy (seconds). Prints Markdown tables and writes ``strength.js
   neutral posture, tared load (no gravity, no passive muscle force), HYOID's F0 times the group
   scales. Targets: Fice, Siegmund & Blouin 2014 (Ann Biomed Eng, doi 10.1007/s10439-014-1046-0,
   abstract): 30 +- 6, 51 +- 11, 32 +- 9, 13 +- 5 N m (9 men).
-* Group scales: minimise sum_dir ((M - mean) / SD)^2 + LAMBDA sum_g ln(s_g)^2 over the five
-  groups' scales in [0.5, 2] (Nelder-Mead on ln s): the smallest change of HYOID's F0 that puts
-  the model on the volunteers' means.
+* Group scales (five groups, each in [0.5, 2], Nelder-Mead on ln s): (a) the smallest change,
+  sum_g ln(s_g)^2, that puts every principal direction within 0.9 SD of the volunteers; (b) for
+  comparison, sum_dir z^2 + LAMBDA sum_g ln(s_g)^2 (onto the means).
 * 1.7 g: the generalised force of +1.7 g forward acceleration + gravity on the neck dofs at the
   upright neutral posture (MuJoCo ``qfrc_bias`` with gravity (-1.7 g, 0, -1 g)), the moment about
   C7-T1 it means, and the activation it needs: (a) of the pure flexors alone with free
@@ -45,17 +45,22 @@ def table(m, meta, scales=None, **kw):
     return S.strength_table(m, meta, scales=scales, **kw)
 
 
-def calibrate(m, meta):
+def calibrate(m, meta, mode="within", z_max=0.9):
+    """Group scales. ``within``: the smallest change (sum ln(s)^2) that puts every principal
+    direction within ``z_max`` SD of Fice et al.; ``mean``: match the means (prior LAMBDA)."""
+
     def cost(x):
         sc = dict(zip(GROUPS, np.exp(np.clip(x, np.log(0.5), np.log(2.0)))))
-        z = S.within_sd(table(m, meta, sc)["principal"])
-        return sum(v * v for v in z.values()) + LAMBDA * float(np.sum(x * x))
+        z = np.array(list(S.within_sd(table(m, meta, sc)["principal"]).values()))
+        if mode == "mean":
+            return float(np.sum(z * z)) + LAMBDA * float(np.sum(x * x))
+        return float(np.sum(x * x)) + 100.0 * float(np.sum(np.maximum(0.0, np.abs(z) - z_max) ** 2))
 
     best = minimize(
         cost,
         np.zeros(len(GROUPS)),
         method="Nelder-Mead",
-        options={"xatol": 1e-3, "fatol": 1e-4, "maxiter": 800},
+        options={"xatol": 1e-4, "fatol": 1e-6, "maxiter": 1500},
     )
     sc = dict(zip(GROUPS, np.exp(np.clip(best.x, np.log(0.5), np.log(2.0)))))
     return sc, best.fun
@@ -124,20 +129,34 @@ def main(argv=None):
     lowest = [k for k in geo.dofs if k.split("_")[0] == geo.dofs[0].split("_")[0]]
     t_one = table(m, meta, balance=lowest)
     t0 = table(m, meta)
-    sc, _cost = calibrate(m, meta)
+    sc, _cost = calibrate(m, meta, "within")
     t1 = table(m, meta, sc)
+    sc_mean, _ = calibrate(m, meta, "mean")
+    t2 = table(m, meta, sc_mean)
     tf = {ref: table(m, meta, load="force", ref=ref) for ref in ("c7_t1", "occipital_condyles")}
     md = ["## All-joint isometric strength (pure moment on the head, neutral, N m)", ""]
     md.append(
         S.format_table(
-            {"lowest joint only": t_one, "all joints, HYOID F0": t0, "all joints, group scales": t1}
+            {
+                "lowest joint only": t_one,
+                "all joints, HYOID F0": t0,
+                "all joints, min-change scales": t1,
+                "all joints, scaled to the means": t2,
+            }
         )
     )
     md += [
         "",
-        "Group scales (x HYOID F0): " + ", ".join(f"{g} {v:.2f}" for g, v in sc.items()),
+        "Group scales (x HYOID F0), min change to within 0.9 SD: "
+        + ", ".join(f"{g} {v:.2f}" for g, v in sc.items()),
         "",
-        "z = (model - mean)/SD, scaled: "
+        "Group scales (x HYOID F0), to the means: "
+        + ", ".join(f"{g} {v:.2f}" for g, v in sc_mean.items()),
+        "",
+        "z = (model - mean)/SD, unscaled: "
+        + ", ".join(f"{k} {v:+.2f}" for k, v in S.within_sd(t0["principal"]).items()),
+        "",
+        "z, min-change scales: "
         + ", ".join(f"{k} {v:+.2f}" for k, v in S.within_sd(t1["principal"]).items()),
         "",
         "Force at the head's centre of mass, moment about C7-T1 / the occipital condyles "
@@ -182,6 +201,8 @@ def main(argv=None):
         "scales": sc,
         "scaled": {k: t1[k] for k in ("directions", "principal", "ratio_ext_flex")},
         "z_scaled": S.within_sd(t1["principal"]),
+        "scales_mean": sc_mean,
+        "scaled_mean": {k: t2[k] for k in ("directions", "principal", "ratio_ext_flex")},
         "force_load": {r: {k: v[k] for k in ("directions", "principal")} for r, v in tf.items()},
         "sled_1p7g": {
             "tau": dict(zip(geo.dofs, tau.tolist())),

@@ -239,11 +239,21 @@ def _calibrated_path() -> Path:
     return CALIBRATED
 
 
+# dofs of the neck-resolution variants (models/build_variants.py) without calibrated values of
+# their own yet: borrow those of the dof they stand for
+ALIASES = {"atlas_yaw": "head_yaw", "lowneck_pitch": "neck_pitch", "lowneck_roll": "neck_roll",
+           "lowneck_yaw": "neck_yaw"}  # fmt: skip
+
+
 def load_params(path: str | Path | None = None, dofs=None) -> PassiveParams:
-    """Calibrated parameters written by ``models/calibrate_passive.py`` (``calibrated.json``)."""
+    """Calibrated parameters written by ``models/calibrate_passive.py`` (``calibrated.json``).
+
+    ``dofs``: the order wanted (default the file's); names missing from the file are looked up
+    in :data:`ALIASES` (a stop-gap for the resolution variants: recalibrate before use).
+    """
     data = json.loads(Path(path or _calibrated_path()).read_text())
     names = data["dofs"]
-    order = [names.index(n) for n in (dofs or names)]
+    order = [names.index(n if n in names else ALIASES[n]) for n in (dofs or names)]
     pr = data["params"]
     f = {k: jnp.asarray(np.asarray(pr[k], float)[order]) for k in PassiveParams._fields[:6]}
     return PassiveParams(

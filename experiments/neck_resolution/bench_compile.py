@@ -98,10 +98,13 @@ def measure(xml: Path) -> dict:
     t_setup = time.perf_counter() - t0
     times = {}
     # (a) model as an argument (tuning, benchmarks, most tests); (b) closed over (simulate/CLI)
+    modes = os.environ.get("BENCH_MODES", "arg,closed").split(",")
     for mode, fn, args in (
         ("arg", jax.jit(roll), (mx, p, drive)),
         ("closed", jax.jit(lambda p, d: roll(mx, p, d)), (p, drive)),
     ):
+        if mode not in modes:
+            continue
         t0 = time.perf_counter()
         compiled = fn.lower(*args).compile()
         tc = time.perf_counter() - t0
@@ -110,7 +113,7 @@ def measure(xml: Path) -> dict:
         jax.block_until_ready(res)
         tr = time.perf_counter() - t0
         times[mode] = (tc, tr, res)
-    res = times["closed"][2]
+    res = times[modes[-1]][2]
     head = np.asarray(res.out.head)
     return {
         "variant": xml.stem,
@@ -119,11 +122,9 @@ def measure(xml: Path) -> dict:
         "nbody": int(model.mj.nbody),
         "muscles": len(model.muscle_names),
         "setup_s": round(t_setup, 2),
-        "compile_s_arg": round(times["arg"][0], 2),
-        "run_s_arg": round(times["arg"][1], 2),
-        "compile_s_closed": round(times["closed"][0], 2),
-        "run_s_closed": round(times["closed"][1], 2),
-        "steps_per_s_closed": round(9000 / times["closed"][1]),
+        **{f"compile_s_{k}": round(v[0], 2) for k, v in times.items()},
+        **{f"run_s_{k}": round(v[1], 2) for k, v in times.items()},
+        **{f"steps_per_s_{k}": round(9000 / v[1]) for k, v in times.items()},
         "status": int(res.status),
         "max_abs_pitch_deg": float(np.nanmax(np.abs(head[:, 0]))),
         "loadavg_after": os.getloadavg(),
@@ -136,6 +137,8 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--variants", default="base2,v3_c1,v3_mid,v4")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/neck_resolution")
+    ap.add_argument("--timeout", type=float, default=900.0, help="s per variant (both modes)")
+    ap.add_argument("--modes", default="arg,closed", help="arg and/or closed")
     ap.add_argument("--child", type=Path, help=argparse.SUPPRESS)
     args = ap.parse_args()
     if args.child:
@@ -154,11 +157,31 @@ def main():
             path.with_name(f"{name}_meta.json").write_text(json.dumps(meta))
             cache = Path(tmp) / f"cache_{name}"
             cache.mkdir()
-            env = dict(os.environ, BENCH_CACHE=str(cache), JAX_PLATFORMS="cpu")
+            env = dict(
+                os.environ, BENCH_CACHE=str(cache), JAX_PLATFORMS="cpu", BENCH_MODES=args.modes
+            )
             load0 = os.getloadavg()
             t0 = time.perf_counter()
-            out = subprocess.run([sys.executable, __file__, "--child", str(path)], env=env,
-                                 capture_output=True, text=True)  # fmt: skip
+            try:
+                out = subprocess.run(
+                    [sys.executable, __file__, "--child", str(path)],
+                    env=env,
+                    capture_output=True,
+                    text=True,
+                    timeout=args.timeout,
+                )
+            except subprocess.TimeoutExpired:
+                row = {
+                    "variant": name,
+                    "neck_dofs": len(meta["neck_dofs"]),
+                    "result": f"did not finish compile + run of both modes in {args.timeout} s",
+                    "loadavg_before": load0,
+                    "loadavg_after": os.getloadavg(),
+                }
+                rows.append(row)
+                print(json.dumps(row), flush=True)
+                (args.out / "compile_times.json").write_text(json.dumps(rows, indent=1) + "\n")
+                continue  # fmt: skip
             wall = time.perf_counter() - t0
             line = [ln for ln in out.stdout.splitlines() if ln.startswith("RESULT ")]
             if not line:
