@@ -38,7 +38,7 @@ from mjx_rider import strength as S  # noqa: E402
 from mjx_rider.model import GROUPS  # noqa: E402
 
 LAMBDA = 0.5  # weight of the prior ln(s)^2 (a scale of 2 costs as much as 0.6 SD)
-G = 9.81
+G = 9.80665  # m/s^2, standard gravity (mjx_rider.motion_formats.G0)
 
 
 def table(m, meta, scales=None, **kw):

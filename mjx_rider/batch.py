@@ -271,7 +271,10 @@ class Batch:
         """One parameter set on the M scenarios: ``Result`` with leading axis M, statuses under
         the padded-tail rule. Pure: jit / grad / vmap it."""
         drives = self.drives if drives is None else drives
-        res = jax.vmap(self.rollout, in_axes=(None, None, 0))(mx, p, drives)
+        if self.loop:  # CPU: one world after the other (module docstring: vmap is 10-60x slower)
+            res = jax.lax.map(lambda d: self.rollout(mx, p, d), drives)
+        else:
+            res = jax.vmap(self.rollout, in_axes=(None, None, 0))(mx, p, drives)
         steps = jnp.asarray([i.steps for i in self.infos])
         return res._replace(status=effective_status(res.status, res.fail_step, steps))
 

@@ -1,4 +1,5 @@
-"""The simulator's subcommands (``simulate``, ``render``) and what every command shares.
+"""The simulator's subcommands (``simulate``, ``validate``, ``render``) and what every command
+shares.
 
 The ``mjx-rider`` entry point (``tuning.cli.main``) composes these with the tuning commands;
 this module imports nothing from ``tuning``. Shared behaviour (:func:`run_command`): bad input
@@ -87,6 +88,23 @@ def cmd_simulate(a: argparse.Namespace) -> int:
     return 0
 
 
+def cmd_validate(a: argparse.Namespace) -> int:
+    from mjx_rider import model as M
+    from mjx_rider import params as rp
+    from mjx_rider import validation
+    from mjx_rider.provenance import check_out_dir
+
+    check_out_dir(a.out, a.force)
+    m = M.load(a.model, timestep=a.timestep)
+    p = rp.load(a.params) if a.params else rp.default_params()
+    cfg = validation.Config(quick=a.quick, nbdl=Path(a.nbdl) if a.nbdl else None)
+    s = validation.run(m, p, Path(a.out), cfg, log=log, force=a.force)
+    print(json.dumps(s, indent=1))
+    log(f"wrote {a.out}/ (validation.md, validation.json, figures): {s['passed']} of "
+        f"{s['rated']} rated rows pass")
+    return 0
+
+
 def cmd_render(a: argparse.Namespace) -> int:
     from mjx_rider import render
 
@@ -99,6 +117,13 @@ SIMULATE_EXAMPLES = """examples:
   mjx-rider simulate --scenario circle --params runs/tune1/result.json --out out/circle
   mjx-rider simulate --scenario experiments/data/t1_example.csv --duration 1.5 --out out/t1
   mjx-rider formats          (the input file formats)
+"""
+
+
+VALIDATE_EXAMPLES = """examples:
+  mjx-rider validate --out out/validate
+  mjx-rider validate --params runs/fit1/result.json --out out/validate_fit1
+  mjx-rider validate --quick --out out/validate_quick
 """
 
 
@@ -142,6 +167,29 @@ def add_subcommands(sub) -> None:
     s.add_argument("--out", default="out/simulate", metavar="DIR", help="output folder")
     s.add_argument("--force", action="store_true", help="replace --out if it already holds files")
     s.set_defaults(func=cmd_simulate)
+    v = sub.add_parser(
+        "validate",
+        help="rate the model against every published calibration/validation target",
+        description="Run every calibration and validation case on the model and parameters "
+        "(strength, passive ranges of motion, passive yaw response, the NBDL 8 g / 12 g runs, "
+        "the paper's scenarios, stability under impact pulses); write validation.md, "
+        "validation.json and figures into --out; print the summary as JSON. Runs in float64.",
+        epilog=VALIDATE_EXAMPLES,
+        formatter_class=HelpFormatter,
+    )
+    v.add_argument("--params", default=None, metavar="FILE.json",
+                   help="parameters (a params JSON or a tune/fit result.json); default: "
+                   "default_params()")
+    add_model_args(v)
+    v.add_argument("--nbdl", default=None, metavar="DIR",
+                   help="folder of the NBDL runs (nbdl_<8g|12g>_frontal_*.csv); default: "
+                   "$MJX_RIDER_NBDL or shared/data/nbdl beside the repository")
+    v.add_argument("--quick", action="store_true",
+                   help="reduced: one NBDL run per severity, two pulses, the paper's scenarios "
+                   "truncated and not rated, coarse statics (tests)")
+    v.add_argument("--out", default="out/validate", metavar="DIR", help="output folder")
+    v.add_argument("--force", action="store_true", help="replace --out if it already holds files")
+    v.set_defaults(func=cmd_validate)
     from mjx_rider import render  # NumPy only at import: MuJoCo and GL load when it renders
 
     r = sub.add_parser(

@@ -15,12 +15,16 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
+from mjx_rider import passive
 from mjx_rider.csvio import InputError
 
 GROUPS = ("flexor", "extensor", "roll_flex", "roll_ext", "yaw")
 # Controller output channels; each muscle listens to one of them (or none).
 CHANNELS = ("flexor", "extensor", "roll_left", "roll_right", "yaw_left", "yaw_right")
-NECK_DOFS = ("neck_pitch", "neck_roll", "neck_yaw", "head_pitch", "head_roll", "head_yaw")
+# The lumped neck dofs of the shipped models (models/build_rider.py, chain "c1yaw"): C7..C2 on
+# three hinges about HYOID's lower coordinates, C1 (atlas) turning in yaw and the skull in pitch
+# and roll about its upper ones. Another MJCF may have others (``RiderModel.neck_dofs``).
+NECK_DOFS = ("neck_pitch", "neck_roll", "neck_yaw", "atlas_yaw", "head_pitch", "head_roll")
 VEHICLE_DOFS = ("veh_x", "veh_y", "veh_z", "veh_yaw")
 TORSO_DOFS = ("t1_pitch", "t1_roll")
 
@@ -49,9 +53,9 @@ class RiderModel:
     channel: np.ndarray  # (nmus,) index into CHANNELS
     qadr: dict  # joint name -> qpos address
     vadr: dict  # joint name -> dof address
-    neck_stiffness: np.ndarray  # (6,) N m/rad, NECK_DOFS order
-    neck_damping: np.ndarray  # (6,) N m s/rad
-    neck_range: np.ndarray  # (6, 2) rad
+    neck_dofs: tuple  # the lumped neck dofs, torso to head (NECK_DOFS for the shipped models)
+    neck_range: np.ndarray  # (ndof, 2) rad, HYOID's range of each lumped dof (calibration)
+    passive: passive.PassiveParams  # calibrated passive neck per dof (NumPy; neck_dofs order)
     level_ratios: dict  # lumped joint -> {HYOID level: share of the lumped angle}
     head_body: int
     torso_body: int
@@ -83,6 +87,13 @@ def _moment_arms(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     dense = np.zeros((m.ntendon, m.nv))
     mujoco.mju_sparse2dense(dense, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
     return dense
+
+
+def _passive_file(xml: Path) -> Path:
+    """The calibrated passive neck of a model: ``<stem>_passive.json`` beside the MJCF if there
+    is one, else ``models/passive_data/calibrated.json`` (``models/calibrate_passive.py``)."""
+    own = xml.with_name(xml.stem + "_passive.json")
+    return own if own.exists() else models_dir() / "passive_data" / "calibrated.json"
 
 
 @functools.lru_cache(maxsize=8)
@@ -117,8 +128,14 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
     arms = _moment_arms(mj, d)
     group = np.array([GROUPS.index(m["group"]) for m in mus])
     channel = np.full(len(mus), -1)
-    roll_arm = arms[:, vadr["neck_roll"]] + arms[:, vadr["head_roll"]]
-    yaw_arm = arms[:, vadr["neck_yaw"]] + arms[:, vadr["head_yaw"]]
+    neck_dofs = tuple(meta.get("neck_dofs", ()))
+    if not neck_dofs or any(j not in vadr for j in neck_dofs):
+        raise InputError(f"{meta_path.name}: 'neck_dofs' {list(neck_dofs)} must name joints of "
+                         f"{p.name}; regenerate both with models/build_rider.py")
+    if p.parent == models_dir() and neck_dofs != NECK_DOFS:
+        raise InputError(f"{meta_path.name}: neck dofs {list(neck_dofs)} are not model.NECK_DOFS "
+                         f"{list(NECK_DOFS)}; regenerate with models/build_rider.py")
+    yaw_arm = sum(arms[:, vadr[j]] for j in neck_dofs if j.endswith("_yaw"))
     for i, m in enumerate(mus):
         g = m["group"]
         if g in ("flexor", "extensor"):
@@ -130,7 +147,6 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
             # yaw muscles by the sign of their moment: shortening turns the head towards
             # -d(length)/d(yaw); positive yaw = to the left (paper's convention)
             channel[i] = CHANNELS.index("yaw_left" if yaw_arm[i] < 0 else "yaw_right")
-    del roll_arm
 
     M = np.zeros((mj.nv, mj.nv))
     mujoco.mj_fullM(mj, d, M)
@@ -149,10 +165,10 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
         channel=channel,
         qadr=qadr,
         vadr=vadr,
-        neck_stiffness=np.array([jm[j]["stiffness"] for j in NECK_DOFS]),
-        neck_damping=np.array([jm[j]["damping"] for j in NECK_DOFS]),
-        neck_range=np.array([jm[j]["range"] for j in NECK_DOFS]),
-        level_ratios={j: jm[j]["level_ratios"] for j in NECK_DOFS},
+        neck_dofs=neck_dofs,
+        neck_range=np.array([jm[j]["range"] for j in neck_dofs]),
+        passive=passive.load_params(_passive_file(p), dofs=neck_dofs, as_numpy=True),
+        level_ratios={j: jm[j]["level_ratios"] for j in neck_dofs},
         head_body=head,
         torso_body=mj.body("torso").id,
         vehicle_mass=float(mj.body_subtreemass[mj.body("vehicle").id]),

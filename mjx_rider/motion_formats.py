@@ -39,6 +39,12 @@ head-neck models are validated (planar, sagittal plane).
 The sled frame is fixed to the sled (for a straight-line sled it does not rotate): x forward,
 z up, y to the left.
 
+A T1 motion file may also carry the recorded head response beside its input, as the NBDL
+volunteer runs do (`T1_MOTION_RESPONSE_COLUMNS`, all optional): `head_pitch_deg`,
+`head_roll_deg` (deg, as in a trial) and `head_x_disp_mm`, `head_z_disp_mm` (mm). They are read
+and returned with the table (so one reader gives a run's input and its measurement) and ignored
+by the scenario built from the file.
+
 ### c. Sled acceleration pulse - `load_sled_pulse(path)`
 Straight-line acceleration of the sled or vehicle (e.g. the inverted braking sled of the paper's
 volunteer trials, or its 1.7 g linear sled scenario).
@@ -71,6 +77,7 @@ __all__ = [
     "HEADING_START_TOL_DEG",
     "SLED_PULSE_COLUMNS",
     "T1_MOTION_COLUMNS",
+    "T1_MOTION_RESPONSE_COLUMNS",
     "VEHICLE_TRAJECTORY_COLUMNS",
     "check_vehicle_trajectory",
     "load_sled_pulse",
@@ -94,6 +101,12 @@ T1_MOTION_COLUMNS: dict[str, ColumnSpec] = {
     "t1_ax_mps2": ColumnSpec("m/s^2"),
     "t1_az_mps2": ColumnSpec("m/s^2"),
     "t1_pitch_deg": ColumnSpec("deg"),
+}
+T1_MOTION_RESPONSE_COLUMNS: dict[str, ColumnSpec] = {
+    "head_pitch_deg": ColumnSpec("deg", required=False),
+    "head_roll_deg": ColumnSpec("deg", required=False),
+    "head_x_disp_mm": ColumnSpec("mm", required=False),
+    "head_z_disp_mm": ColumnSpec("mm", required=False),
 }
 SLED_PULSE_COLUMNS: dict[str, ColumnSpec] = {
     TIME: ColumnSpec("s"),
@@ -133,8 +146,9 @@ def load_vehicle_trajectory(path: str | Path) -> Table:
 
 
 def load_t1_motion(path: str | Path) -> Table:
-    """Read a T1 motion file (`time_s, t1_ax_mps2, t1_az_mps2, t1_pitch_deg`, format b)."""
-    return read_table(path, T1_MOTION_COLUMNS, "T1 motion")
+    """Read a T1 motion file (`time_s, t1_ax_mps2, t1_az_mps2, t1_pitch_deg`, format b; the
+    optional recorded head columns `T1_MOTION_RESPONSE_COLUMNS` are read too)."""
+    return read_table(path, {**T1_MOTION_COLUMNS, **T1_MOTION_RESPONSE_COLUMNS}, "T1 motion")
 
 
 def load_sled_pulse(path: str | Path) -> Table:

@@ -27,6 +27,13 @@ import numpy as np
 from mjx_rider.csvio import InputError
 from mjx_rider.jsonio import kind_of, read_json
 from mjx_rider.model import GROUPS
+from mjx_rider.passive import DIRECTIONS as PASSIVE_DIRECTIONS
+
+# Group strength scales (GROUPS order) that put the all-joint isometric strength within 1 SD of
+# Fice, Siegmund & Blouin 2014 (Ann Biomed Eng 42:1691) in flexion, extension, lateral bending
+# and axial rotation: the smallest change (sum ln(s)^2) with every direction within 0.8 SD,
+# rounded (experiments/strength_calibration.py; table in models/README.md).
+CALIBRATED_STRENGTH = (0.95, 0.99, 0.98, 1.0, 0.9)
 
 
 class PID(NamedTuple):
@@ -46,8 +53,15 @@ class RiderParams(NamedTuple):
     cocontraction: jax.Array  # (5,) baseline activation per group, GROUPS order
     tau_act: jax.Array  # s, activation time constant (paper: none; ~10 ms, Millard 2013)
     tau_deact: jax.Array  # s, deactivation time constant (~40 ms)
-    strength: jax.Array  # scale on every muscle's maximum isometric force
-    passive_stiffness: jax.Array  # scale on the neck's passive stiffness and damping
+    strength: jax.Array  # (5,) scale on the maximum isometric force of each group's muscles
+    # (GROUPS order; 1 = HYOID's F0). Defaults: calibrated to Fice et al. 2014 (models/README.md)
+    passive_stiffness: jax.Array  # (4,) scale on the end-of-range (stiffening) part of the
+    # passive neck curves per direction: flexion, extension, lateral bending, axial rotation
+    passive_rom: jax.Array  # (4,) stretch of those curves along the angle axis per direction
+    # (the passive range of motion scales by it; same directions)
+    passive_k0: jax.Array  # scale on the neutral-zone stiffness of every neck dof
+    passive_tone: jax.Array  # scale on the resting-tone stiffness of every neck dof
+    passive_damping: jax.Array  # scale on the damping of every neck dof
     antiwindup: jax.Array  # 1/s, back-calculation gain of every PID integrator
     tau_d: jax.Array  # s, first-order filter on every PID's derivative term (0: none, the paper)
     recruit: jax.Array  # (2, 5) extra, bilateral recruitment of each group by the flexor (row 0)
@@ -121,11 +135,31 @@ BOUNDS: dict[str, Bound] = {
         0.0,
         _INF,
         "scale factor",
-        "scales every muscle's maximum isometric force (1 = the model's)",
+        "scales a muscle group's maximum isometric force (1 = HYOID's F0)",
         lo_open=True,
     ),
     "passive_stiffness": Bound(
-        0.0, _INF, "scale factor", "scales the neck's passive stiffness and damping (1 = model)"
+        0.0,
+        _INF,
+        "scale factor",
+        "scales the stiffening part of a direction's passive curve (1 = calibrated)",
+        lo_open=True,
+    ),
+    "passive_rom": Bound(
+        0.0,
+        _INF,
+        "scale factor",
+        "stretches a direction's passive curve along the angle (1 = calibrated)",
+        lo_open=True,
+    ),
+    "passive_k0": Bound(
+        0.0, _INF, "scale factor", "scales the neck's neutral-zone stiffness (1 = calibrated)"
+    ),
+    "passive_tone": Bound(
+        0.0, _INF, "scale factor", "scales the neck's resting-tone stiffness (1 = calibrated)"
+    ),
+    "passive_damping": Bound(
+        0.0, _INF, "scale factor", "scales the neck's passive damping (1 = calibrated)"
     ),
     "antiwindup": Bound(0.0, _INF, "1/s", "a negative back-calculation gain winds integrators up"),
     "tau_d": Bound(
@@ -138,6 +172,9 @@ BOUNDS: dict[str, Bound] = {
 # Labels of the axes of array fields, for names in messages (and tuning.spec's names).
 AXIS_LABELS: dict[str, tuple[tuple[str, ...], ...]] = {
     "cocontraction": (GROUPS,),
+    "strength": (GROUPS,),
+    "passive_stiffness": (PASSIVE_DIRECTIONS,),
+    "passive_rom": (PASSIVE_DIRECTIONS,),
     "recruit": (("flexor", "extensor"), GROUPS),  # row: pitch PID, column: recruited group
 }
 
@@ -161,8 +198,12 @@ def _defaults() -> RiderParams:
         cocontraction=jnp.asarray([0.017, 0.017, 0.0006, 0.014, 0.049], float),
         tau_act=jnp.asarray(0.0, float),
         tau_deact=jnp.asarray(0.0, float),
-        strength=jnp.asarray(1.0, float),
-        passive_stiffness=jnp.asarray(1.0, float),
+        strength=jnp.asarray(CALIBRATED_STRENGTH, float),
+        passive_stiffness=jnp.ones(len(PASSIVE_DIRECTIONS)),
+        passive_rom=jnp.ones(len(PASSIVE_DIRECTIONS)),
+        passive_k0=jnp.asarray(1.0, float),
+        passive_tone=jnp.asarray(1.0, float),
+        passive_damping=jnp.asarray(1.0, float),
         antiwindup=jnp.asarray(10.0, float),
         tau_d=jnp.asarray(0.0, float),
         recruit=jnp.asarray(rec, float),
@@ -319,8 +360,9 @@ def _expected(field: str, shape: tuple[int, ...], unit: str) -> str:
 
 
 def _as_array(field: str, name: str, value, shape: tuple[int, ...], unit: str):
-    """``value`` (a number, nested lists of numbers, or an array) as a float array of ``shape``;
-    ``InputError`` naming ``name`` and the value otherwise. Arrays and tracers pass through."""
+    """``value`` (a number, nested lists of numbers, or an array) as a float array of ``shape``
+    (a single number fills every element of an array field); ``InputError`` naming ``name`` and
+    the value otherwise. Arrays and tracers pass through."""
     expected = _expected(field, shape, unit)
     if isinstance(value, (jax.Array, np.ndarray, np.generic)):
         if np.dtype(value.dtype).kind not in "iuf":
@@ -368,6 +410,8 @@ def _as_array(field: str, name: str, value, shape: tuple[int, ...], unit: str):
                 "lengths",
                 value=_show(value),
             ) from None
+        if a.ndim == 0 and shape:  # one number for an array field: every element (a file
+            a = np.broadcast_to(a, shape)  # written before the field was per group / direction)
         arr = jnp.asarray(a, float)  # under jit this may be a tracer: check on the host copy
         with np.errstate(over="ignore"):
             lost = np.isfinite(a) & ~np.isfinite(a.astype(np.dtype(arr.dtype)))

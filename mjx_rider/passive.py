@@ -19,7 +19,12 @@ the stiffening part ``A E`` of each side (1 by default); ``k_tone`` adds a neutr
 saturates beyond ``theta_tone`` and ``bias`` a constant moment (both from the calibration: the
 upright living neutral is a stable passive equilibrium). The generalised force on the dof is::
 
-    tau = bias - sign(q) M_side(|q|) - k_tone theta_tone tanh(q / theta_tone) - damping * qdot
+    tau = bias - sign(q) M_side(|q|) - k_tone theta_tone tanh(q / theta_tone) - c(q) * qdot
+
+with ``c(q) = damping + end_damping (sqrt(k_s(q) + K_EPS) - sqrt(K_EPS))``: the neutral
+damping plus that of the end-of-range stiffening (``k_s``, its tangent stiffness), so a head
+driven into the stiff end of its range dissipates energy there instead of rebounding off an
+almost undamped exponential spring (:func:`damping_coefficient`).
 
 The muscles' parallel elastic element is NOT in here: it acts through the tendons
 (``muscle.tendon_force``), and ``models/calibrate_passive.py`` accounts for it when it calibrates
@@ -44,6 +49,7 @@ import numpy as np
 
 M_END = 3.5  # N m: largest moment of Nightingale et al.'s flexibility tests (2002, 2007)
 M_CAP = 150.0  # N m: beyond this the curve is linear (well above NBDL 12 g neck moments)
+K_EPS = 1.0  # N m/rad: keeps the end-of-range damping's sqrt differentiable at k_s = 0
 _EPS = 1e-9
 
 DIRECTIONS = ("flexion", "extension", "lateral", "axial")
@@ -70,6 +76,10 @@ class PassiveParams(NamedTuple):
     scale_neg: jnp.ndarray = jnp.asarray(1.0)  # multiplies the stiffening part, - side
     m_end: jnp.ndarray = jnp.asarray(M_END)  # N m, moment at theta (scale 1)
     m_cap: jnp.ndarray = jnp.asarray(M_CAP)  # N m, end of the exponential part
+    end_damping: jnp.ndarray = jnp.asarray(0.0)  # sqrt(kg m^2): damping of the end-of-range
+    # stiffening, c_end = end_damping * (sqrt(k_s(q) + K_EPS) - sqrt(K_EPS)) with k_s the
+    # stiffening part's tangent stiffness; calibrated as 2 zeta sqrt(M_kk) (M_kk: the dof's
+    # inertia at neutral), so the stiffening spring carries the neutral neck's damping ratio
 
 
 def _E(z):
@@ -131,9 +141,25 @@ def stiffness(q, p: PassiveParams):
     return jnp.where(q >= 0.0, pos, neg) + _tone(q, p)[1]
 
 
+def stiffening_stiffness(q, p: PassiveParams):
+    """Tangent stiffness (N m/rad, >= 0) of the end-of-range part ``A E(beta x)`` alone (0 at
+    neutral, no k0, no tone)."""
+    pos, neg = _sides(side_stiffness, q, p)
+    return jnp.maximum(jnp.where(q >= 0.0, pos, neg) - p.k0, 0.0)
+
+
+def damping_coefficient(q, p: PassiveParams):
+    """Viscous coefficient (N m s/rad) per dof: the neutral ``damping`` plus the end-of-range
+    stiffening's own, ``end_damping (sqrt(k_s + K_EPS) - sqrt(K_EPS))``: with ``end_damping =
+    2 zeta sqrt(M_kk)`` the stiffening spring alone has damping ratio zeta, and the explicit
+    step stays stable wherever the stiffness itself is (dt c / M_kk = 2 zeta omega dt)."""
+    ks = stiffening_stiffness(q, p)
+    return p.damping + p.end_damping * (jnp.sqrt(ks + K_EPS) - jnp.sqrt(K_EPS))
+
+
 def passive_torque(q, qd, p: PassiveParams):
-    """Generalised passive force on each neck dof (N m): ``bias - elastic - damping qd``."""
-    return p.bias - elastic_moment(q, p) - p.damping * qd
+    """Generalised passive force on each neck dof (N m): ``bias - elastic - c(q) qd``."""
+    return p.bias - elastic_moment(q, p) - damping_coefficient(q, p) * qd
 
 
 def cap_angles(p: PassiveParams):
@@ -163,6 +189,7 @@ def scaled(
     rom_scale=None,
     k0_scale=None,
     damping_scale=None,
+    tone_scale=None,
 ) -> PassiveParams:
     """Per-direction scales on top of per-dof parameters (the future fit-able fields).
 
@@ -175,7 +202,8 @@ def scaled(
         yaw; pitch's shared k0 takes the mean of the flexion and extension scales), so the
         range of motion scales by it.
       k0_scale: scalar or (ndof,); multiplies the neutral stiffness.
-      damping_scale: scalar or (ndof,); multiplies the damping.
+      damping_scale: scalar or (ndof,); multiplies the damping (neutral and end of range).
+      tone_scale: scalar or (ndof,); multiplies the tone stiffness ``k_tone``.
     """
     ip, ineg = direction_index(dof_names)
     out = p
@@ -196,7 +224,10 @@ def scaled(
     if k0_scale is not None:
         out = out._replace(k0=out.k0 * jnp.asarray(k0_scale))
     if damping_scale is not None:
-        out = out._replace(damping=out.damping * jnp.asarray(damping_scale))
+        d = jnp.asarray(damping_scale)
+        out = out._replace(damping=out.damping * d, end_damping=out.end_damping * d)
+    if tone_scale is not None:
+        out = out._replace(k_tone=out.k_tone * jnp.asarray(tone_scale))
     return out
 
 
@@ -241,28 +272,40 @@ def _calibrated_path() -> Path:
 
 # dofs of the neck-resolution variants (models/build_variants.py) without calibrated values of
 # their own yet: borrow those of the dof they stand for
-ALIASES = {"atlas_yaw": "head_yaw", "lowneck_pitch": "neck_pitch", "lowneck_roll": "neck_roll",
-           "lowneck_yaw": "neck_yaw"}  # fmt: skip
+ALIASES = {"atlas_yaw": "head_yaw", "head_yaw": "atlas_yaw", "lowneck_pitch": "neck_pitch",
+           "lowneck_roll": "neck_roll", "lowneck_yaw": "neck_yaw"}  # fmt: skip
 
 
-def load_params(path: str | Path | None = None, dofs=None) -> PassiveParams:
+def load_params(path: str | Path | None = None, dofs=None, as_numpy: bool = False) -> PassiveParams:
     """Calibrated parameters written by ``models/calibrate_passive.py`` (``calibrated.json``).
 
     ``dofs``: the order wanted (default the file's); names missing from the file are looked up
     in :data:`ALIASES` (a stop-gap for the resolution variants: recalibrate before use).
+    ``as_numpy``: NumPy leaves (static structure of a model) instead of JAX arrays.
     """
-    data = json.loads(Path(path or _calibrated_path()).read_text())
+    path = Path(path or _calibrated_path())
+    data = json.loads(path.read_text())
     names = data["dofs"]
-    order = [names.index(n if n in names else ALIASES[n]) for n in (dofs or names)]
+    want = list(dofs or names)
+    missing = [n for n in want if n not in names and ALIASES.get(n) not in names]
+    if missing:
+        raise ValueError(f"{path}: no passive parameters for dofs {missing} (it has {names}); "
+                         "run models/calibrate_passive.py")
+    order = [names.index(n if n in names else ALIASES[n]) for n in want]
     pr = data["params"]
-    f = {k: jnp.asarray(np.asarray(pr[k], float)[order]) for k in PassiveParams._fields[:6]}
+    xp = np if as_numpy else jnp
+
+    def col(key, default):
+        return xp.asarray(np.asarray(pr.get(key, [default] * len(names)), float)[order])
+
     return PassiveParams(
-        **f,
-        bias=jnp.asarray(np.asarray(pr.get("bias", np.zeros(len(names))), float)[order]),
-        k_tone=jnp.asarray(np.asarray(pr.get("k_tone", np.zeros(len(names))), float)[order]),
-        theta_tone=jnp.asarray(np.asarray(pr.get("theta_tone", np.full(len(names), 0.2)))[order]),
-        scale_pos=jnp.ones(len(order)),
-        scale_neg=jnp.ones(len(order)),
-        m_end=jnp.asarray(float(pr["m_end"])),
-        m_cap=jnp.asarray(float(pr["m_cap"])),
+        **{k: col(k, np.nan) for k in PassiveParams._fields[:6]},
+        bias=col("bias", 0.0),
+        k_tone=col("k_tone", 0.0),
+        theta_tone=col("theta_tone", 0.2),
+        scale_pos=xp.ones(len(order)),
+        scale_neg=xp.ones(len(order)),
+        m_end=xp.asarray(float(pr["m_end"])),
+        m_cap=xp.asarray(float(pr["m_cap"])),
+        end_damping=col("end_damping", 0.0),
     )

@@ -115,6 +115,22 @@ def generalized_passive(
     return tau, jr[:, neck.vi], d.xmat[neck.head].reshape(3, 3).copy()
 
 
+RESIDUAL_TOL = 1e-6  # N m: an equilibrium is accepted when every dof's residual is below this
+
+
+def _solve(f, q0, tries: int = 3):
+    """Root of ``f`` from ``q0`` (``(q, converged)``): Powell's hybrid method, then
+    Levenberg-Marquardt; accepted on the residual alone (hybr's "not making good progress"
+    often comes with a residual of 1e-10). ``q0`` is returned when both fail."""
+    for method, opts in (("hybr", {"xtol": 1e-10}), ("lm", {"xtol": 1e-12, "ftol": 1e-12})):
+        for _ in range(tries):
+            sol = root(f, q0, method=method, options=opts)
+            if np.all(np.isfinite(sol.x)) and np.abs(f(sol.x)).max() < RESIDUAL_TOL:
+                return sol.x, True
+            q0 = sol.x if np.all(np.isfinite(sol.x)) else q0
+    return q0, False
+
+
 def pure_moment_path(
     neck: Neck, p, axis: int, sign: float, moments, hill=HILL, pe_scale=1.0, q0=None
 ):
@@ -138,9 +154,7 @@ def pure_moment_path(
                 tau, jr, _ = generalized_passive(neck, qq, p, hill, pe_scale, d)
                 return tau + jr.T @ (M * e)
 
-            sol = root(f, q, method="hybr", options={"xtol": 1e-10})
-            ok = bool(sol.success) and np.abs(f(sol.x)).max() < 1e-6
-            q = sol.x if ok else q
+            q, ok = _solve(f, q)
             _, _, R = generalized_passive(neck, q, p, hill, pe_scale, d)
             ang = np.rad2deg(np.asarray(ori.head_orientation(jnp.asarray(R))))
             out.append({"M": float(M), "q": q.copy(), "angles": ang, "converged": ok})
@@ -188,8 +202,7 @@ def rest_posture(neck: Neck, p, hill=HILL, pe_scale=1.0, gravity=True):
     def f(q):
         return generalized_passive(neck, q, p, hill, pe_scale, d, gravity=gravity)[0]
 
-    sol = root(f, np.zeros(len(neck.dofs)), method="hybr")
-    return sol.x, bool(sol.success)
+    return _solve(f, np.zeros(len(neck.dofs)))
 
 
 def linear_modes(neck: Neck, p, q_eq, hill=HILL, pe_scale=1.0, gravity=True, h=1e-6):
@@ -320,3 +333,68 @@ def oscillation(t, x):
     delta = float(np.log(y[pk[0]] / y[pk[1]]))
     zeta = delta / np.sqrt(4 * np.pi**2 + delta**2)
     return 1.0 / period / np.sqrt(1 - zeta**2), zeta
+
+
+# --- the passive head's response to trunk rotation (Peng, Hain & Peterson 1996) ---------------
+
+
+def transmissibility(f, fn, zeta):
+    """|head / trunk| of a head on a viscoelastic neck driven by trunk rotation (spring and
+    damper between trunk and head): ``|(1 + 2 j zeta r) / (1 - r^2 + 2 j zeta r)|``, r = f/fn."""
+    r = np.asarray(f, float) / fn
+    return np.abs((1 + 2j * zeta * r) / (1 - r**2 + 2j * zeta * r))
+
+
+def second_order_from_peak(peak_db: float, peak_hz: float) -> tuple[float, float]:
+    """(natural frequency Hz, damping ratio) of the :func:`transmissibility` whose resonant peak
+    is ``peak_db`` at ``peak_hz``: Peng et al.'s reflex-free head is such a system, driven by
+    the trunk (5.2 dB at 2.1 Hz, Biol Cybern 75:309, abstract)."""
+    from scipy.optimize import brentq, minimize_scalar
+
+    def peak(zeta):  # (peak magnitude, r at the peak) for fn = 1
+        res = minimize_scalar(lambda r: -transmissibility(r, 1.0, zeta), bounds=(0.2, 1.5),
+                              method="bounded", options={"xatol": 1e-10})
+        return -res.fun, res.x
+
+    zeta = brentq(lambda z: 20 * np.log10(peak(z)[0]) - peak_db, 0.05, 0.7, xtol=1e-10)
+    return peak_hz / peak(zeta)[1], zeta
+
+
+def base_yaw_response(neck: Neck, p, q_eq, freqs, base: str = "veh_yaw", hill=HILL,
+                      pe_scale=1.0, gravity=True):
+    """Complex frequency response head yaw in space / trunk yaw of the linearised passive neck
+    about ``q_eq`` (torso locked to the vehicle, whose yaw ``base`` is the input):
+    ``M_nn q'' + C q' + K q = -M_nb theta''``, head yaw = theta + J_z q (first order)."""
+    m = neck.m
+    _, K, Mn = linear_modes(neck, p, q_eq, hill, pe_scale, gravity)
+    d = mujoco.MjData(m)
+    d.qpos[:] = m.qpos0
+    d.qpos[neck.qi] = q_eq
+    mujoco.mj_forward(m, d)
+    Mfull = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, Mfull)
+    b = m.jnt_dofadr[m.joint(base).id]
+    Mnb = Mfull[neck.vi, b]
+    jr = np.zeros((3, m.nv))
+    mujoco.mj_jacBody(m, d, None, jr, neck.head)
+    C = np.diag(np.asarray(p.damping, float))
+    out = []
+    for f in np.atleast_1d(freqs):
+        w = 2 * np.pi * f
+        q = np.linalg.solve(-(w**2) * Mn + 1j * w * C + K, w**2 * Mnb)
+        out.append(jr[2, b] + jr[2, neck.vi] @ q)
+    return np.array(out)
+
+
+def response_peak(neck: Neck, p, q_eq, f_lo=0.5, f_hi=8.0, n=200, **kw):
+    """(peak frequency Hz, peak gain dB) of :func:`base_yaw_response`: the grid maximum,
+    refined by a bounded scalar search between its neighbours (smooth in the parameters)."""
+    from scipy.optimize import minimize_scalar
+
+    f = np.geomspace(f_lo, f_hi, n)
+    g = np.abs(base_yaw_response(neck, p, q_eq, f, **kw))
+    i = int(np.argmax(g))
+    lo, hi = f[max(i - 1, 0)], f[min(i + 1, n - 1)]
+    res = minimize_scalar(lambda x: -abs(base_yaw_response(neck, p, q_eq, [x], **kw)[0]),
+                          bounds=(lo, hi), method="bounded", options={"xatol": 1e-7})
+    return float(res.x), float(20 * np.log10(-res.fun))

@@ -8,11 +8,13 @@ forward kinematics gives (``Sensors``: head orientation, tendon lengths and velo
 state) and returns what the step applies: tendon actuator controls (``-tension``) and
 ``qfrc_applied``.
 
-Constants: :class:`Structure` holds the model's NumPy index maps and per-muscle data (static,
-closed over), :class:`PlantConstants` the plant's fixed physical constants that are not fitted
-(vehicle drive bandwidth, torso restraint, T1 tracking, soft range limits, the Hill curve
-shapes); what is tuned or fitted is in :class:`~mjx_rider.params.RiderParams`. Gravity is read
-from the model (``opt.gravity``).
+Constants: :class:`Structure` holds the model's NumPy index maps, per-muscle data and the
+calibrated passive neck (static, closed over), :class:`PlantConstants` the plant's fixed
+physical constants that are not fitted (vehicle drive bandwidth, torso restraint, T1 tracking,
+the Hill curve shapes); what is tuned or fitted is in :class:`~mjx_rider.params.RiderParams`
+(gains, per-group strength, the passive neck's scales: :func:`neck_passive`). Gravity is read
+from the model (``opt.gravity``). Head angles: :mod:`mjx_rider.orientation` (continuous through
+90 deg of flexion).
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_rider import control, muscle
-from mjx_rider.model import GROUPS, NECK_DOFS, TORSO_DOFS, VEHICLE_DOFS, RiderModel
+from mjx_rider import control, muscle, orientation, passive
+from mjx_rider.model import GROUPS, TORSO_DOFS, VEHICLE_DOFS, RiderModel
 from mjx_rider.params import RiderParams
 
 
@@ -37,13 +39,6 @@ class PlantConstants(NamedTuple):
     restraint_stiffness: float = 2650.0  # N m/rad, pitch and roll
     restraint_damping: float = 115.0  # N m s/rad
     t1_track_hz: float = 20.0  # PD bandwidth when T1 rotation is prescribed
-    limit_stiffness: float = 2500.0  # N m/rad^3, cubic soft range limits of the neck joints
-    # Linear stiffness added to each lumped neck joint (N m/rad) on top of HYOID's bushings
-    # (~2-4 N m/rad lumped): with the bushings alone the passive head buckles sideways under its
-    # own weight, as the ligamentous cervical spine does at ~10 N (Panjabi et al. 1998, Clin
-    # Biomech 13(1):11-17); living necks are held by muscle tone. Calibrated, not measured:
-    # the smallest round value that keeps the passive head upright at rest and under 1.7 g.
-    ligament_stiffness: float = 25.0
     # Hill curves: MuJoCo's shapes; passive element scaled down from MuJoCo's fpmax=1.3 so that
     # FP(1.3 lopt) = 0.125 f0 as Thelen's (2003) exponential curve (strain 0.6 at f0) gives.
     hill: muscle.HillConstants = muscle.HillConstants(fpmax=0.25)
@@ -61,9 +56,8 @@ class Structure(NamedTuple):
     v_veh: np.ndarray
     q_t1: np.ndarray
     v_t1: np.ndarray
-    k_neck: np.ndarray
-    d_neck: np.ndarray
-    range_neck: np.ndarray
+    neck_dofs: tuple  # names, the order of q_neck / v_neck and of the passive arrays
+    passive: passive.PassiveParams  # calibrated per-dof passive neck (NumPy leaves)
     f0: np.ndarray
     lopt: np.ndarray
     lts: np.ndarray
@@ -84,15 +78,14 @@ def structure(model: RiderModel) -> Structure:
     rollers = (model.group == GROUPS.index("roll_flex")) | (model.group == GROUPS.index("roll_ext"))
     side_l = np.array([n.endswith("_L") for n in model.muscle_names])
     return Structure(
-        q_neck=np.array([model.qadr[j] for j in NECK_DOFS]),
-        v_neck=np.array([model.vadr[j] for j in NECK_DOFS]),
+        q_neck=np.array([model.qadr[j] for j in model.neck_dofs]),
+        v_neck=np.array([model.vadr[j] for j in model.neck_dofs]),
         q_veh=np.array([model.qadr[j] for j in VEHICLE_DOFS]),
         v_veh=np.array([model.vadr[j] for j in VEHICLE_DOFS]),
         q_t1=np.array([model.qadr[j] for j in TORSO_DOFS]),
         v_t1=np.array([model.vadr[j] for j in TORSO_DOFS]),
-        k_neck=model.neck_stiffness,
-        d_neck=model.neck_damping,
-        range_neck=model.neck_range,
+        neck_dofs=tuple(model.neck_dofs),
+        passive=model.passive,
         f0=model.f0,
         lopt=model.lopt,
         lts=model.lts,
@@ -114,31 +107,34 @@ def wrap(a):
     return jnp.arctan2(jnp.sin(a), jnp.cos(a))
 
 
-def head_angles(xmat: jax.Array) -> jax.Array:
-    """(pitch, roll, yaw) of a rotation matrix, ZYX: R = Rz(yaw) Ry(pitch) Rx(roll).
-
-    With MuJoCo's world (x forward, y left, z up) this gives the paper's signs directly: pitch +
-    = head down (flexion), roll + = to the right, yaw + = to the left. Pitch and roll are
-    absolute (relative to gravity's vertical), independent of the heading.
-    """
-    s = jnp.clip(-xmat[2, 0], -1.0 + 1e-9, 1.0 - 1e-9)
-    pitch = jnp.arcsin(s)
-    roll = jnp.arctan2(xmat[2, 1], xmat[2, 2])
-    yaw = jnp.arctan2(xmat[1, 0], xmat[0, 0])
-    return jnp.stack([pitch, roll, yaw])
+def head_angles(xmat: jax.Array, heading=0.0) -> jax.Array:
+    """(pitch, roll, yaw) in rad of the head's world rotation matrix relative to the vehicle
+    heading (``orientation.head_orientation``): pitch + = flexion (continuous through 90 deg
+    and beyond), roll + = to the right, yaw + = to the left; pitch and roll absolute
+    (relative to gravity's vertical)."""
+    return orientation.head_orientation(xmat, heading)
 
 
 def sensed_angles(st: Structure, xmat_head, qpos) -> jax.Array:
     """The controller's input: head pitch, roll (absolute) and yaw relative to the heading."""
-    ang = head_angles(xmat_head)
-    return ang.at[2].set(wrap(ang[2] - qpos[st.q_veh[3]]))
+    return head_angles(xmat_head, qpos[st.q_veh[3]])
 
 
-def _soft_limit(q, lo, hi, k):
-    """Cubic stiffening torque outside [lo, hi] (smooth at the edges; C2)."""
-    over = jnp.maximum(q - hi, 0.0)
-    under = jnp.maximum(lo - q, 0.0)
-    return -k * (over**3 - under**3)
+def neck_passive(st: Structure, p: RiderParams) -> passive.PassiveParams:
+    """The passive neck of parameter set ``p``: the calibrated per-dof curves (``st.passive``)
+    under ``p``'s scales (``passive.scaled``): ``passive_stiffness`` / ``passive_rom`` per
+    direction (flexion, extension, lateral, axial), ``passive_k0``, ``passive_tone`` and
+    ``passive_damping`` on every dof."""
+    base = jax.tree_util.tree_map(jnp.asarray, st.passive)
+    return passive.scaled(
+        base,
+        st.neck_dofs,
+        stiffness_scale=p.passive_stiffness,
+        rom_scale=p.passive_rom,
+        k0_scale=p.passive_k0,
+        damping_scale=p.passive_damping,
+        tone_scale=p.passive_tone,
+    )
 
 
 class Reference(NamedTuple):
@@ -155,11 +151,9 @@ class Reference(NamedTuple):
 def passive_forces(st: Structure, pc: PlantConstants, p: RiderParams, qpos, qvel, ref: Reference):
     """Generalised forces applied in JAX: neck passive, torso restraint, vehicle drive."""
     qf = jnp.zeros_like(qvel)
-    # neck: HYOID bushings lumped (linear, damping 10 %) + soft range limits
+    # neck: nonlinear lumped-joint moment-angle curves + tone + bias + damping (mjx_rider.passive)
     qn, vn = qpos[st.q_neck], qvel[st.v_neck]
-    tau = -p.passive_stiffness * ((st.k_neck + pc.ligament_stiffness) * qn + st.d_neck * vn)
-    tau += _soft_limit(qn, st.range_neck[:, 0], st.range_neck[:, 1], pc.limit_stiffness)
-    qf = qf.at[st.v_neck].set(tau)
+    qf = qf.at[st.v_neck].set(passive.passive_torque(qn, vn, neck_passive(st, p)))
     # torso: restraint springs to upright, or tracking of the prescribed T1 rotation
     t1_drive = ref.t1_drive
     qt, vt = qpos[st.q_t1], qvel[st.v_t1]
@@ -218,7 +212,7 @@ def plant_step(
         state.act,
         sensors.ten_length,
         sensors.ten_velocity,
-        p.strength * st.f0,
+        (p.strength @ st.group_mask) * st.f0,
         st.lopt,
         st.lts,
         st.pennation,

@@ -12,6 +12,14 @@ carried through ``lax.scan`` (MJX-NOTES trap 5); ``mjx.Data`` is rebuilt each st
 template. A world whose state turns non-finite or
 leaves the physical range is frozen at its last good state and flagged, so it cannot poison a
 batch (``status``: 0 ok, 1 diverged, 2 non-finite).
+
+Divergence is judged on physical quantities (:func:`_status`, ``passive.diverged``): a neck
+joint more than ``passive.DIVERGE_MARGIN`` (0.35 rad, 20 deg) past the angle where its passive
+moment reaches ``M_CAP`` (150 N m: far beyond the passive range of motion, several times the
+neck moments of the NBDL 12 g volunteers), or turning faster than ``passive.DIVERGE_RATE``
+(150 rad/s; NBDL heads peak at ~30-40 rad/s). Head angles are not used: the head passes 90 deg
+of flexion at 12 g, which the old Euler-angle test (|pitch or roll| > 150 deg, where the ZYX
+arcsin folds over) flagged.
 """
 
 from __future__ import annotations
@@ -24,13 +32,12 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from mjx_rider import plant
+from mjx_rider import passive, plant
 from mjx_rider.model import RiderModel
 from mjx_rider.params import MAX_DELAY_S, RiderParams
 from mjx_rider.scenarios import Drive
 
 STATUS = ("ok", "diverged", "non-finite")
-DIVERGED_DEG = 150.0  # |head pitch or roll| beyond this (deg) is no longer a rider
 
 
 class Settings(NamedTuple):
@@ -50,7 +57,7 @@ class Outputs(NamedTuple):
     t: jax.Array  # (n,) s
     head: jax.Array  # (n, 3) head pitch, roll, yaw (deg; yaw relative to the vehicle heading)
     t1: jax.Array  # (n, 2) T1 (torso) pitch, roll (deg)
-    neck_angles: jax.Array  # (n, 6) lumped neck/head joint angles (deg), NECK_DOFS order
+    neck_angles: jax.Array  # (n, ndof) lumped neck joint angles (deg), model.neck_dofs order
     activation: jax.Array  # (n, 5) mean activation per group (GROUPS order)
     activation_side: jax.Array  # (n, 2) mean activation of left / right rollers
     forces: jax.Array  # (n, nmus) muscle tension (N), or (n, 0) unless record_forces
@@ -74,12 +81,13 @@ class Carry(NamedTuple):
     step: jax.Array
 
 
-def _status(d, act, ang):
-    """0 ok, 1 diverged (head beyond ``DIVERGED_DEG``), 2 non-finite state."""
+def _status(st: plant.Structure, pp, d, act):
+    """0 ok, 1 diverged (a neck joint far past its passive range or turning at a runaway rate;
+    module docstring), 2 non-finite state."""
     finite = (
         jnp.all(jnp.isfinite(d.qpos)) & jnp.all(jnp.isfinite(d.qvel)) & jnp.all(jnp.isfinite(act))
     )
-    big = jnp.max(jnp.abs(jnp.rad2deg(ang[:2]))) > DIVERGED_DEG
+    big = passive.diverged(d.qpos[st.q_neck], d.qvel[st.v_neck], pp)
     return jnp.where(~finite, 2, jnp.where(big, 1, 0)).astype(jnp.int32)
 
 
@@ -132,7 +140,7 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
     d = mjx.fwd_acceleration(mx, d)
     d = d.replace(qacc=d.qacc_smooth)
     d = mjx.euler(mx, d)
-    new_status = _status(d, ps.act, po.angles)
+    new_status = _status(st, plant.neck_passive(st, p), d, ps.act)
     bad = (carry.status > 0) | (new_status > 0)
     status = jnp.where(carry.status > 0, carry.status, new_status)
     fail = jnp.where((carry.status == 0) & (new_status > 0), carry.step, carry.fail_step)
@@ -152,7 +160,8 @@ def _initial(prog: _Program, mx, p, drive: Drive):
     v0 = jnp.zeros(prog.nv, dtype).at[st.v_veh].set(drive.veh_vel[0])
     q0 = q0.at[st.q_t1].set(drive.t1_drive * drive.t1_pos[0])
     d0 = mjx.make_data(mx).replace(qpos=q0, qvel=v0)
-    ang0 = plant.head_angles(mjx.kinematics(mx, d0).xmat[st.head_body]).at[2].set(0.0)
+    xmat0 = mjx.kinematics(mx, d0).xmat[st.head_body]
+    ang0 = plant.sensed_angles(st, xmat0, q0).at[2].set(0.0)
     carry = Carry(
         q0,
         v0,

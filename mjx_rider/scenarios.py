@@ -15,6 +15,8 @@ Paper scenarios (SCIENCE.md, figures 5-12):
 * ``braking_0.2g`` / ``braking_0.4g``: inverted braking sled, steady deceleration from a speed
   that ends at rest after ``duration`` (volunteer trials, N=8, aware/unaware).
 
+Impact pulses: ``pulse_frontal_<g>g`` / ``pulse_lateral_<g>g`` (``mjx_rider.pulses``).
+
 Measured inputs: ``from_sled_arrays`` / ``from_vehicle_arrays`` / ``from_t1_arrays`` build a
 scenario from sampled arrays (``tuning.prepare`` uses them for trials); ``from_sled_csv`` /
 ``from_vehicle_csv`` / ``from_t1_csv`` read and check a file (``mjx_rider.motion_formats``) and
@@ -34,8 +36,8 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider.csvio import InputError
+from mjx_rider.motion_formats import G0  # standard gravity: the one "g" (= the model's gravity)
 
-G = 9.81  # m/s^2
 MIN_EVENT_S = 0.05  # s, least event time (t >= 0) a truncated scenario keeps: >= 2 samples at
 # the rollout's default recording step (20 ms); a shorter one has nothing to summarise
 
@@ -223,7 +225,7 @@ def sled(
     tail: float = 0.0,
 ) -> Scenario:
     t = _time(dt, lead_in, t_acc + t_cruise + t_brake + tail)
-    a = accel_g * G
+    a = accel_g * G0
     ax = np.where((t >= 0) & (t < t_acc), a, 0.0)
     ax = np.where((t >= t_acc + t_cruise) & (t < t_acc + t_cruise + t_brake), -a, ax)
     s = from_longitudinal(
@@ -249,7 +251,7 @@ def circle(
     duration: float = 8.0,
 ) -> Scenario:
     t = _time(dt, lead_in, duration)
-    w = np.sqrt(lateral_g * G / radius)
+    w = np.sqrt(lateral_g * G0 / radius)
     v = w * radius
     tc = np.maximum(t, 0.0)
     on = t >= 0
@@ -283,7 +285,7 @@ def braking(
     tail: float = 1.0,
 ) -> Scenario:
     t = _time(dt, lead_in, duration + tail)
-    a = decel_g * G
+    a = decel_g * G0
     up = np.clip(t / ramp, 0.0, 1.0)
     down = np.clip((duration - t) / ramp, 0.0, 1.0)
     ax = -a * np.minimum(up, down)
@@ -339,6 +341,12 @@ def get(name: str, dt: float) -> Scenario:
         raise InputError(f"simulation time step dt = {dt!r} s must be a positive number")
     if name in REGISTRY:
         return REGISTRY[name](dt)
+    if name.startswith("pulse_"):
+        from mjx_rider import pulses  # it builds on this module
+
+        pulse = pulses.from_name(name, dt)
+        if pulse is not None:
+            return pulse
     p = Path(name)
     if p.suffix.lower() == ".csv":
         from mjx_rider import measured_scenarios  # it builds on this module
@@ -347,7 +355,8 @@ def get(name: str, dt: float) -> Scenario:
     close = difflib.get_close_matches(name, list(REGISTRY), n=1, cutoff=0.6)
     hint = f" (did you mean {close[0]!r}?)" if close else ""
     raise InputError(
-        f"unknown scenario {name!r}{hint}: use one of {', '.join(REGISTRY)} or a .csv file"
+        f"unknown scenario {name!r}{hint}: use one of {', '.join(REGISTRY)}, a half-sine "
+        "pulse pulse_frontal_<g>g / pulse_lateral_<g>g (e.g. pulse_frontal_12g), or a .csv file"
     )
 
 

@@ -9,18 +9,26 @@ What is built (see README.md here for the reasoning and references):
   loads travel through the rider's body (MJX-NOTES: mocap or overwritten velocities carry none).
 * ``torso``: rigid torso below T1 on the seat, with pitch and roll hinges at the seat point whose
   stiffness (in JAX) stands for the paper's pelvis/hands/feet restraints; T1 rotation is its angle.
-* ``neck``: C7..C1 lumped into one body rotating about the T1..C2 levels of HYOID (its ``pitch2,
-  roll2, yaw2``); ``head``: skull rotating about HYOID's C2..skull levels (``pitch1, roll1, yaw1``).
-  Each hinge sits at the ratio-weighted mean of the HYOID joint centres it stands for, which gives
-  the child's motion exactly to first order (HYOID distributes each independent coordinate over
-  its levels with fixed linear ratios, so the levels act as one rotation about that centre).
-* 72 HYOID muscles (+ multifidus from ``multifidus.csv`` when present) as spatial tendons through
-  sites; muscles that jump from the torso straight to the head get a via point on the neck body
-  on their neutral line, so that the line of action follows the neck's curvature.
+* the neck as a **chain** of lumped bodies (:data:`CHAINS`; the model is :data:`ADOPTED`,
+  ``c1yaw``): ``neck`` = C7..C2 with pitch/roll/yaw hinges standing for HYOID's lower
+  coordinates (``pitch2, roll2, yaw2``, spread over T1-C7 ... C3-C2); ``atlas`` = C1 turning
+  only in yaw, and ``head`` = skull in pitch and roll, both about HYOID's upper coordinates
+  (``pitch1, roll1, yaw1``: C2-C1 and C1-skull). Each hinge sits at the ratio-weighted mean of
+  the HYOID joint centres it stands for, which gives the child's motion exactly to first order
+  (HYOID distributes each independent coordinate over its levels with fixed linear ratios, so
+  the levels act as one rotation about that centre). The atlas turning in yaw only is the C1-C2
+  motion that matters (obliquus capitis inferior and longus colli's C1 slip act on it); a
+  3-dof atlas collapses flexion strength (models/README.md, *Neck resolution*).
+* 72 HYOID muscles (+ multifidus from ``multifidus.csv``) as spatial tendons through sites; a
+  straight segment that skips bodies of the chain gets a via point on each skipped body, on the
+  segment at the mean height of that body's lower and upper joint (neutral length unchanged), so
+  lines of action follow the neck's curvature. Muscles with every point on one body act on
+  nothing and are left out (listed in the meta's ``excluded_muscles``).
 
 No contacts, joint limits or equality constraints: MJX then skips its constraint solver, which
 keeps reverse-mode differentiation possible (MJX-NOTES, trap 3). Passive joint properties are
-applied in JAX (``mjx_rider.passive``) from the numbers written to ``rider_meta.json``.
+applied in JAX (``mjx_rider.passive``, calibrated by ``calibrate_passive.py``).
+Gravity is standard gravity, 9.80665 m/s^2 (``mjx_rider.motion_formats.G0``: the one "g").
 """
 
 from __future__ import annotations
@@ -33,25 +41,42 @@ from pathlib import Path
 import numpy as np
 from hyoid_reader import HERE, OSIM, read_hyoid, to_mj
 
-# Which HYOID bodies go to which rigid body of ours.
-LUMP = {
-    "spine": "torso",
-    "ribcage": "torso",
-    "rscapula": "torso",
-    "lscapula": "torso",
-    "rclavicle": "torso",
-    "lclavicle": "torso",
-    "cerv7": "neck",
-    "cerv6": "neck",
-    "cerv5": "neck",
-    "cerv4": "neck",
-    "cerv3": "neck",
-    "cerv2": "neck",
-    "cerv1": "neck",
-    "skull": "head",
-    "jaw": "head",
+G0 = 9.80665  # m/s^2, standard gravity (mjx_rider.motion_formats.G0; a test keeps them equal)
+TORSO_PARTS = ("spine", "ribcage", "rscapula", "lscapula", "rclavicle", "lclavicle")
+AX3 = ("pitch", "roll", "yaw")
+UPPER = ("cerv2-cerv1", "cerv1-skull")
+# Chains of lumped bodies above the torso: (body, HYOID parts, hinge axes, HYOID levels its
+# hinges stand for; None = the levels whose child vertebra is in the body).
+CHAINS = {
+    # C7..C1 | skull: the model before issue 9 (the head joint stood for C2-C1 and C1-skull
+    # although C1 moved with the neck body: obliquus capitis inferior acted on nothing)
+    "base2": (
+        ("neck", ("cerv7", "cerv6", "cerv5", "cerv4", "cerv3", "cerv2", "cerv1"), AX3, None),
+        ("head", ("skull", "jaw"), AX3, UPPER),
+    ),
+    "c1yaw": (
+        ("neck", ("cerv7", "cerv6", "cerv5", "cerv4", "cerv3", "cerv2"), AX3, None),
+        ("atlas", ("cerv1",), ("yaw",), UPPER),
+        ("head", ("skull", "jaw"), ("pitch", "roll"), UPPER),
+    ),
+    "c1": (
+        ("neck", ("cerv7", "cerv6", "cerv5", "cerv4", "cerv3", "cerv2"), AX3, None),
+        ("atlas", ("cerv1",), AX3, None),
+        ("head", ("skull", "jaw"), AX3, None),
+    ),
+    "mid": (
+        ("lowneck", ("cerv7", "cerv6", "cerv5"), AX3, None),
+        ("neck", ("cerv4", "cerv3", "cerv2", "cerv1"), AX3, None),
+        ("head", ("skull", "jaw"), AX3, UPPER),
+    ),
+    "v4_c1yaw": (
+        ("lowneck", ("cerv7", "cerv6", "cerv5"), AX3, None),
+        ("neck", ("cerv4", "cerv3", "cerv2"), AX3, None),
+        ("atlas", ("cerv1",), ("yaw",), UPPER),
+        ("head", ("skull", "jaw"), ("pitch", "roll"), UPPER),
+    ),
 }
-ORDER = ["torso", "neck", "head"]
+ADOPTED = "c1yaw"
 
 # The paper's five functional groups (SCIENCE.md; van der Horst 2002) from the HYOID table's tag.
 GROUP_OF_TAG = {
@@ -80,6 +105,9 @@ SEAT_HEIGHT = 0.80  # m, seat above the vehicle origin (ground)
 VEHICLE_MASS = 250.0  # kg, touring motorcycle proxy (APROSYS touring class, order of magnitude)
 VERTEBRA_RADIUS = 0.02  # m, sphere standing in for each vertebra's inertia (fixes HYOID's
 # inertias, which violate the triangle inequality: Iyy 0.085 > Ixx + Izz 0.043 kg m^2)
+SKULL_INERTIA_OS = (0.016622467216640176, 0.012027834454877118, 0.018125946523499817)  # HYOID
+AXIS_VEC = {"pitch": "0 1 0", "roll": "1 0 0", "yaw": "0 0 1"}
+BONE = 'rgba="0.9 0.85 0.7 1"'
 
 
 def _fmt(v) -> str:
@@ -139,7 +167,8 @@ def lumped_joint(levels, axis: str) -> dict:
 
     HYOID level j turns by r_j * theta about c_j; our hinge turns by q = R * theta, R = sum r_j,
     about c = sum r_j c_j / R. The passive energy sum_j k_j (r_j theta)^2 / 2 equals K q^2 / 2 with
-    K = sum_j k_j r_j^2 / R^2 (same for damping).
+    K = sum_j k_j r_j^2 / R^2 (same for damping): HYOID's bushings, kept in the meta for reference
+    (the rider's passive neck is ``mjx_rider.passive``).
     """
     pivot, R = weighted_pivot(levels, axis)
     r = np.array([lv.ratio[axis] for lv in levels])
@@ -156,23 +185,113 @@ def lumped_joint(levels, axis: str) -> dict:
     }
 
 
-def build(helmet_mass: float = 0.0, with_multifidus: bool = True) -> tuple[str, dict]:
-    h = read_hyoid()
-    lower = [lv for lv in h.levels if lv.driver == "lower"]
-    upper = [lv for lv in h.levels if lv.driver == "upper"]
-    joints = {
-        "neck": {a: lumped_joint(lower, a) for a in ("pitch", "roll", "yaw")},
-        "head": {a: lumped_joint(upper, a) for a in ("pitch", "roll", "yaw")},
+def chain_joints(h, chain) -> dict:
+    """{body: {axis: lumped_joint}} for a chain (the levels each body's hinges stand for)."""
+    lump = {p: b for b, parts, *_ in chain for p in parts}
+    levels_of = {b: [] for b, *_ in chain}
+    for lv in h.levels:
+        if lv.child in lump:
+            levels_of[lump[lv.child]].append(lv)
+    for b, _, _, names in chain:
+        if names is not None:  # explicit levels (HYOID's upper coordinates)
+            levels_of[b] = [lv for lv in h.levels if lv.name in names]
+    if chain[0][0] == "neck" and "cerv1" in chain[0][1]:  # base2: every lower level on the neck
+        levels_of["neck"] = [lv for lv in h.levels if lv.driver == "lower"]
+    return {b: {a: lumped_joint(levels_of[b], a) for a in axes} for b, _, axes, _ in chain}
+
+
+def muscle_paths(muscles, lump, order, zmid):
+    """Per muscle: the path on our bodies ((body, world point) pairs) with via points on every
+    skipped body of the chain, or None when every point lies on one body."""
+    out = []
+    for m in muscles:
+        path = [(lump[b], p) for b, p in zip(m["bodies"], m["points"])]
+        if len({b for b, _ in path}) == 1:
+            out.append(None)
+            continue
+        full = [path[0]]
+        for (b0, p0), (b1, p1) in zip(path[:-1], path[1:]):
+            i0, i1 = order.index(b0), order.index(b1)
+            lo, hi = sorted((i0, i1))
+            skipped = order[lo + 1 : hi]
+            for sb in skipped if i0 < i1 else skipped[::-1]:
+                s = np.clip((zmid[sb] - p0[2]) / (p1[2] - p0[2] + 1e-12), 0.05, 0.95)
+                full.append((sb, p0 + s * (p1 - p0)))
+            full.append((b1, p1))
+        out.append(full)
+    return out
+
+
+def slack_at_neutral(m: dict, path) -> tuple[float, float]:
+    """(tendon slack length, neutral fibre length / lopt) under the rule that no fibre is beyond
+    its optimal length at the neutral posture: a muscle whose neutral path (the straight segments
+    through its sites, via points included) would put the rigid-tendon fibre at ``l_norm > 1``
+    gets the tendon slack length that makes it exactly 1; every other keeps HYOID's. HYOID's
+    slack lengths belong to its own joint centres and paths; on our lumped chain levator
+    scapulae (1.31), SCM (1.17), scalenus anterior (1.16) and trapezius (1.13) would be
+    stretched upright and their parallel elastic element would resist every head movement from
+    neutral (models/README.md, *Muscles*)."""
+    pts = np.array([p for _, p in path])
+    l0 = float(np.linalg.norm(np.diff(pts, axis=0), axis=1).sum())
+    cos_p = np.cos(m["pennation"])
+    ln = (l0 - m["lts"]) / cos_p / m["lopt"]
+    return (l0 - m["lopt"] * cos_p, ln) if ln > 1.0 else (m["lts"], ln)
+
+
+def _muscle_meta(m: dict, name: str, path) -> dict:
+    lts, ln = slack_at_neutral(m, path)
+    row = {
+        "name": name,
+        "side": m["side"],
+        "group": muscle_group(m),
+        "vdhorst_group": m["vdhorst_group"],
+        "f0": m["f0"],
+        "lopt": m["lopt"],
+        "lts": lts,
+        "pennation": m["pennation"],
+        "source": m.get("source", "HYOID (Mortensen et al. 2018)"),
     }
+    if lts != m["lts"]:
+        row["lts_source"] = m["lts"]  # HYOID's (multifidus.csv's) value
+        row["l_norm_neutral_source"] = round(ln, 4)
+    return row
+
+
+def _helmet(helmet_mass: float, skull_local) -> str:
+    """Helmet shell: a hollow-sphere inertia (2/3 m r^2), centre 2 cm above / 1 cm behind the
+    skull's centre of mass."""
+    if helmet_mass <= 0:
+        return ""
+    r = 0.15
+    hp = skull_local + np.array([-0.01, 0.0, 0.02])
+    return (
+        f'<body name="helmet" pos="{_fmt(hp)}"><inertial pos="0 0 0" mass="{helmet_mass}" '
+        f'diaginertia="{_fmt([2 / 3 * helmet_mass * r**2] * 3)}"/>'
+        f'<geom type="sphere" size="{r}" contype="0" conaffinity="0" rgba="0.2 0.2 0.25 0.3" '
+        'mass="0"/></body>'
+    )
+
+
+def build(
+    helmet_mass: float = 0.0, with_multifidus: bool = True, chain_name: str = ADOPTED
+) -> tuple[str, dict]:
+    chain = CHAINS[chain_name]
+    h = read_hyoid()
+    lump = {b: "torso" for b in TORSO_PARTS}
+    lump.update({p: b for b, parts, *_ in chain for p in parts})
+    order = ["torso"] + [b for b, *_ in chain]
+    joints = chain_joints(h, chain)
+    axes_of = {b: axes for b, _, axes, _ in chain}
     # World placement: HYOID world + offset puts the seat point at SEAT_HEIGHT over the origin.
-    t1 = lower[0].center
+    t1 = h.levels[0].center
     seat_h = t1 - np.array([0.0, 0.0, SEAT_BELOW_T1])
     offset = np.array([-seat_h[0], 0.0, SEAT_HEIGHT - seat_h[2]])
-    frame = {
-        "torso": seat_h + offset,
-        "neck": joints["neck"]["pitch"]["pivot"] + offset,
-        "head": joints["head"]["pitch"]["pivot"] + offset,
-    }
+    frame = {"torso": seat_h + offset}
+    for b, *_ in chain:
+        frame[b] = joints[b][axes_of[b][0]]["pivot"] + offset
+    bodies = [b for b, *_ in chain]
+    zj = {b: joints[b][axes_of[b][0]]["pivot"][2] for b in bodies}  # HYOID world heights
+    zmid = {b: 0.5 * (zj[b] + zj[bodies[i + 1]]) for i, b in enumerate(bodies[:-1])}
 
     def local(body, p_world_hyoid):
         return np.asarray(p_world_hyoid) + offset - frame[body]
@@ -180,91 +299,58 @@ def build(helmet_mass: float = 0.0, with_multifidus: bool = True) -> tuple[str, 
     muscles = list(h.muscles)
     if with_multifidus:
         muscles += read_multifidus({n: h.body_origin[n] for n in h.body_origin})
-
-    # Muscle paths on our bodies.
     tendons, meta_muscles, excluded = [], [], []
-    body_sites = {b: [] for b in ORDER}
-    for m in muscles:
-        path = [(LUMP[b], p) for b, p in zip(m["bodies"], m["points"])]
-        spanned = {b for b, _ in path}
-        if len(spanned) == 1:
-            excluded.append(
-                {"name": f"{m['name']}/{m['side']}", "reason": f"all points on {path[0][0]}"}
-            )
+    sites = {b: [] for b in order}
+    for m, full in zip(muscles, muscle_paths(muscles, lump, order, zmid)):
+        if full is None:
+            on = lump[m["bodies"][0]]
+            excluded.append({"name": f"{m['name']}/{m['side']}", "reason": f"all points on {on}"})
             continue
-        # via point on the neck for lines that jump torso -> head
-        full = [path[0]]
-        for (b0, p0), (b1, p1) in zip(path[:-1], path[1:]):
-            if {b0, b1} == {"torso", "head"}:
-                zmid = 0.5 * (frame["neck"][2] + frame["head"][2]) - offset[2]
-                s = np.clip((zmid - p0[2]) / (p1[2] - p0[2]), 0.2, 0.8)
-                full.append(("neck", p0 + s * (p1 - p0)))
-            full.append((b1, p1))
         name = m["name"] if m["name"].endswith(f"_{m['side']}") else f"{m['name']}_{m['side']}"
-        names = []
-        for i, (b, p) in enumerate(full):
-            sname = f"{name}_p{i}"
-            body_sites[b].append(f'<site name="{sname}" pos="{_fmt(local(b, p))}"/>')
-            names.append(sname)
+        names = [f"{name}_p{i}" for i in range(len(full))]
+        for sname, (b, p) in zip(names, full):
+            sites[b].append(f'<site name="{sname}" pos="{_fmt(local(b, p))}"/>')
         tendons.append(
-            f'<spatial name="{name}">'
-            + "".join(f'<site site="{s}"/>' for s in names)
-            + "</spatial>"
+            f'<spatial name="{name}">' + "".join(f'<site site="{s}"/>' for s in names) + "</spatial>"
         )
-        meta_muscles.append(
-            {
-                "name": name,
-                "side": m["side"],
-                "group": muscle_group(m),
-                "vdhorst_group": m["vdhorst_group"],
-                "f0": m["f0"],
-                "lopt": m["lopt"],
-                "lts": m["lts"],
-                "pennation": m["pennation"],
-                "source": m.get("source", "HYOID (Mortensen et al. 2018)"),
-            }
-        )
-
-    # Bodies: the neck collects C7..C1, the head the skull (+ helmet).
-    def point_masses(names):
-        return [(h.body_com[n] + offset, h.body_mass[n]) for n in names]
-
-    neck_parts = point_masses(["cerv7", "cerv6", "cerv5", "cerv4", "cerv3", "cerv2", "cerv1"])
-    skull_com = h.body_com["skull"] + offset
-    skull_inertia_os = np.array([0.016622467216640176, 0.012027834454877118, 0.018125946523499817])
-    scale = HEAD_MASS / h.body_mass["skull"]
-    skull_inertia = scale * np.array(
-        [skull_inertia_os[0], skull_inertia_os[2], skull_inertia_os[1]]
-    )
-
-    def hinges(body):
-        out = []
-        for a, axis in (("pitch", "0 1 0"), ("roll", "1 0 0"), ("yaw", "0 0 1")):
-            pj = joints[body][a]["pivot"] + offset - frame[body]
-            out.append(f'<joint name="{body}_{a}" type="hinge" axis="{axis}" pos="{_fmt(pj)}"/>')
-        return "".join(out)
+        meta_muscles.append(_muscle_meta(m, name, full))
 
     g = 'contype="0" conaffinity="0"'
-    neck_geoms = "".join(
-        f'<geom type="sphere" size="{VERTEBRA_RADIUS}" mass="{mass:.6g}" '
-        f'pos="{_fmt(p - frame["neck"])}" {g} rgba="0.9 0.85 0.7 1"/>'
-        for p, mass in neck_parts
-    )
-    helmet = ""
-    if helmet_mass > 0:
-        # Helmet shell: a hollow-sphere inertia (2/3 m r^2), centre 2 cm above/behind the skull COM.
-        r = 0.15
-        hp = skull_com - frame["head"] + np.array([-0.01, 0.0, 0.02])
-        helmet = (
-            f'<body name="helmet" pos="{_fmt(hp)}"><inertial pos="0 0 0" mass="{helmet_mass}" '
-            f'diaginertia="{_fmt([2 / 3 * helmet_mass * r**2] * 3)}"/>'
-            f'<geom type="sphere" size="{r}" {g} rgba="0.2 0.2 0.25 0.3" mass="0"/></body>'
+    skull_com = h.body_com["skull"] + offset
+    si = HEAD_MASS / h.body_mass["skull"] * np.array(SKULL_INERTIA_OS)
+    skull_inertia = np.array([si[0], si[2], si[1]])  # OpenSim y-up -> z-up
+
+    def body_xml(i: int) -> str:
+        b, parts, *_ = chain[i]
+        parent = "torso" if i == 0 else chain[i - 1][0]
+        inner = "".join(
+            f'<joint name="{b}_{a}" type="hinge" axis="{AXIS_VEC[a]}" '
+            f'pos="{_fmt(joints[b][a]["pivot"] + offset - frame[b])}"/>'
+            for a in axes_of[b]
         )
-    torso_com = np.array([0.0, 0.0, TORSO_COM_HEIGHT])
+        if b == "head":
+            c = skull_com - frame[b]
+            inner += (
+                f'<inertial pos="{_fmt(c)}" mass="{HEAD_MASS}" diaginertia="{_fmt(skull_inertia)}"/>'
+                f'<geom type="ellipsoid" size="0.09 0.075 0.1" pos="{_fmt(c)}" {g} mass="0" rgba="0.9 0.8 0.7 0.6"/>'
+                f'<site name="head_com" pos="{_fmt(c)}"/>'
+            )
+        else:
+            inner += "".join(
+                f'<geom type="sphere" size="{VERTEBRA_RADIUS}" mass="{h.body_mass[v]:.6g}" '
+                f'pos="{_fmt(h.body_com[v] + offset - frame[b])}" {g} {BONE}/>'
+                for v in parts
+            )
+        inner += "".join(sites[b])
+        if b == "head":
+            inner += _helmet(helmet_mass, skull_com - frame[b])
+        child = body_xml(i + 1) if i + 1 < len(chain) else ""
+        return f'<body name="{b}" pos="{_fmt(frame[b] - frame[parent])}">{inner}{child}</body>'
+
     xml = f"""<mujoco model="mjx_rider">
-  <!-- Generated by models/build_rider.py from HYOID (Mortensen et al. 2018, MIT licence). -->
+  <!-- Generated by models/build_rider.py ({chain_name}) from HYOID (Mortensen et al. 2018, MIT licence). -->
   <compiler angle="radian" inertiafromgeom="true" autolimits="true"/>
-  <option timestep="0.001" integrator="Euler" gravity="0 0 -9.81">
+  <option timestep="0.001" integrator="Euler" gravity="0 0 -{G0}">
     <flag contact="disable" constraint="disable"/>
   </option>
   <worldbody>
@@ -281,20 +367,8 @@ def build(helmet_mass: float = 0.0, with_multifidus: bool = True) -> tuple[str, 
         <geom type="capsule" size="0.14" fromto="0 0 0.05 0 0 {2 * TORSO_COM_HEIGHT - 0.05}" mass="{TORSO_MASS}" {g} rgba="0.3 0.4 0.6 0.5"/>
         <site name="seat" pos="0 0 0"/>
         <site name="t1" pos="{_fmt(t1 + offset - frame["torso"])}"/>
-        {"".join(body_sites["torso"])}
-        <body name="neck" pos="{_fmt(frame["neck"] - frame["torso"])}">
-          {hinges("neck")}
-          {neck_geoms}
-          {"".join(body_sites["neck"])}
-          <body name="head" pos="{_fmt(frame["head"] - frame["neck"])}">
-            {hinges("head")}
-            <inertial pos="{_fmt(skull_com - frame["head"])}" mass="{HEAD_MASS}" diaginertia="{_fmt(skull_inertia)}"/>
-            <geom type="ellipsoid" size="0.09 0.075 0.1" pos="{_fmt(skull_com - frame["head"])}" {g} mass="0" rgba="0.9 0.8 0.7 0.6"/>
-            <site name="head_com" pos="{_fmt(skull_com - frame["head"])}"/>
-            {"".join(body_sites["head"])}
-            {helmet}
-          </body>
-        </body>
+        {"".join(sites["torso"])}
+        {body_xml(0)}
       </body>
     </body>
   </worldbody>
@@ -306,11 +380,14 @@ def build(helmet_mass: float = 0.0, with_multifidus: bool = True) -> tuple[str, 
   </actuator>
 </mujoco>
 """
-    _ = torso_com
     meta = {
         "generator": "models/build_rider.py",
+        "chain": chain_name,
+        "bodies": [[b, list(p), list(ax)] for b, p, ax, _ in chain],
+        "neck_dofs": [f"{b}_{a}" for b, _, ax, _ in chain for a in ax],
         "hyoid_file": OSIM.name,
         "helmet_mass": helmet_mass,
+        "gravity": G0,
         "groups": GROUPS,
         "muscles": meta_muscles,
         "excluded_muscles": excluded,
@@ -341,14 +418,19 @@ def build(helmet_mass: float = 0.0, with_multifidus: bool = True) -> tuple[str, 
     return xml, meta
 
 
+def write(out: Path, name: str, helmet: float, chain_name: str = ADOPTED) -> dict:
+    xml, meta = build(helmet_mass=helmet, chain_name=chain_name)
+    (out / f"{name}.xml").write_text(xml)
+    (out / f"{name}_meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+    return meta
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", type=Path, default=HERE)
     args = ap.parse_args()
     for name, helmet in (("rider", 0.0), ("rider_helmet", 1.5)):
-        xml, meta = build(helmet_mass=helmet)
-        (args.out / f"{name}.xml").write_text(xml)
-        (args.out / f"{name}_meta.json").write_text(json.dumps(meta, indent=1) + "\n")
+        meta = write(args.out, name, helmet)
         print(
             f"wrote {name}.xml: {len(meta['muscles'])} muscles, excluded {meta['excluded_muscles']}"
         )

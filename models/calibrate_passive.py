@@ -72,7 +72,13 @@ B_MIN = 3.0  # beta * theta >= 3
 K_MIN = 1.0  # N m/rad, stability margin of the upright passive neck (lowest eigenvalue)
 THETA_TONE = 0.2  # rad, saturation angle of the tone stiffness
 PENG_PEAK_DB, PENG_HZ = 5.2, 2.1
+ITERATIONS = 8  # ROM scales <-> yaw tone (converged when the scales move < 0.002)
 LOWER = ("C7T1", "C6C7", "C5C6", "C4C5", "C3C4")  # + C3-C2 from C3C4 (HYOID ratio)
+
+
+def _axis_dofs(axis: str) -> list[int]:
+    """Indices into NECK_DOFS of the dofs turning about ``axis`` (pitch, roll or yaw)."""
+    return [i for i, d in enumerate(NECK_DOFS) if d.endswith(f"_{axis}")]
 
 
 def zeta_from_peak(db: float) -> float:
@@ -156,7 +162,7 @@ def initial_params(fits, model) -> dict:
     return P
 
 
-def make(P, damping=None, bias=None) -> pv.PassiveParams:
+def make(P, damping=None, bias=None, end_damping=None) -> pv.PassiveParams:
     n = len(P["k0"])
     base = {k: jnp.asarray(v) for k, v in P.items() if k != "k_tone"}
     return pv.PassiveParams(
@@ -167,6 +173,7 @@ def make(P, damping=None, bias=None) -> pv.PassiveParams:
         bias=jnp.zeros(n) if bias is None else jnp.asarray(bias),
         scale_pos=jnp.ones(n),
         scale_neg=jnp.ones(n),
+        end_damping=jnp.zeros(n) if end_damping is None else jnp.asarray(end_damping),
     )
 
 
@@ -241,21 +248,24 @@ def neutral_bias(neck, P):
 
 
 def stabilise(neck, P, bias):
-    """Add a saturating tone stiffness on the pitch dofs until the upright neck is stable.
+    """Add a saturating tone stiffness on the pitch and roll dofs (the two directions in which
+    the head's weight tips it) until the upright neck is stable.
 
-    The cadaver neutral zone (k0 ~2 N m/rad) is softer than the head's weight is unstable
+    The cadaver neutral zone (k0 ~2-4 N m/rad) is softer than the head's weight is unstable
     (m g h ~ 4.5 kg x 9.81 x 0.15 m = 6.6 N m/rad at the lower joint), so the upright passive
-    head would fall over; the living neck is held by resting muscle tone and the compressive
-    preload of the head's weight, which stiffen the neutral zone. K_MIN is the margin asked of
+    head would fall over forwards or sideways (with no muscle stretched at neutral, the
+    muscles' parallel elastic element adds no stiffness there); the living neck is held by
+    resting muscle tone and the compressive preload of the head's weight, which stiffen the
+    neutral zone. K_MIN is the margin asked of
     the lowest eigenvalue of the neutral stiffness matrix (gravity included). The tone term
     (``k_tone theta_tone tanh(q / theta_tone)``) leaves the cadaver-fitted curves unchanged
     beyond ~2 theta_tone.
     """
-    i = [NECK_DOFS.index("neck_pitch"), NECK_DOFS.index("head_pitch")]
+    i = _axis_dofs("pitch") + _axis_dofs("roll")
 
     def lam(dk):
         Q = {k: v.copy() for k, v in P.items()}
-        Q["k_tone"] = np.zeros(len(NECK_DOFS))
+        Q["k_tone"] = np.array(P.get("k_tone", np.zeros(len(NECK_DOFS))), float)
         Q["k_tone"][i] = dk
         _, K, _ = ps.linear_modes(neck, make(Q, bias=bias), np.zeros(6))
         return float(np.linalg.eigvalsh(0.5 * (K + K.T)).min()), Q
@@ -267,28 +277,60 @@ def stabilise(neck, P, bias):
     return lam(dk)[1], dk, lam0, lam(dk)[0]
 
 
-def calibrate_damping(neck, P, bias):
-    """Stiffness-proportional damping per axis, c_k = gamma_axis K_kk (K about the rest posture).
+def _kdiag(neck, P, bias, q):
+    _, K, _ = ps.linear_modes(neck, make(P, bias=bias), q)
+    return np.clip(np.diag(K), 0.1, None)
 
-    One gamma for all dofs is solved so the most yaw-dominated mode has Peng et al.'s damping
-    ratio; then the pitch dofs' gamma so the slow head-neck pitch mode has the same ratio (no
-    pitch-plane data of the kind: an assumption, stated in the README).
-    """
-    zeta_t = zeta_from_peak(PENG_PEAK_DB)
-    p0 = make(P, bias=bias)
-    q_rest, ok = ps.rest_posture(neck, p0)
-    _, K, _ = ps.linear_modes(neck, p0, q_rest)
-    kdiag = np.clip(np.diag(K), 0.1, None)
+
+def _axis_damping(kdiag, g: dict) -> np.ndarray:
+    """c_k = gamma_axis(k) K_kk."""
+    return kdiag * np.array([g[d.rsplit("_", 1)[1]] for d in NECK_DOFS])
+
+
+def calibrate_yaw(neck, P, bias, q_rest, fixed=None):
+    """Yaw tone and damping from Peng, Hain & Peterson 1996 (Biol Cybern 75:309, abstract): the
+    reflex-free head driven by trunk rotation in the horizontal plane is a second-order
+    underdamped system with a 5.2 dB resonant peak at 2.1 Hz. Two unknowns, two targets: a
+    saturating tone stiffness ``k_yaw`` on the yaw dofs (the living neutral zone; the cadaver
+    curves alone give a 1.4 Hz mode) and one stiffness-proportional damping coefficient
+    ``gamma`` (c_k = gamma K_kk on every dof) are solved so that the linearised model's
+    trunk-yaw -> head-yaw response (``passive_statics.base_yaw_response``) peaks at 2.1 Hz with
+    5.2 dB. ``fixed``: gammas of other axes ({"pitch": g, "roll": g}) held fixed instead of
+    following the yaw one. Returns (P with the yaw tone, gamma, (peak Hz, peak dB))."""
+    iy = _axis_dofs("yaw")
+
+    def with_tone(ky):
+        Q = {k: v.copy() for k, v in P.items()}
+        Q["k_tone"] = np.array(P["k_tone"], float)
+        Q["k_tone"][iy] = ky
+        return Q
+
+    def params(x):
+        ky, g = np.exp(x)
+        Q = with_tone(ky)
+        gg = {"pitch": g, "roll": g, **(fixed or {}), "yaw": g}
+        return Q, make(Q, _axis_damping(_kdiag(neck, Q, bias, q_rest), gg), bias)
+
+    def resid(x):
+        f, db = ps.response_peak(neck, params(x)[1], q_rest)
+        return [np.log(f / PENG_HZ), (db - PENG_PEAK_DB) / 10.0]
+
+    sol = least_squares(resid, np.log([2.0, 0.05]), xtol=1e-10, ftol=1e-12)
+    Q, p = params(sol.x)
+    return Q, float(np.exp(sol.x[1])), ps.response_peak(neck, p, q_rest)
+
+
+def calibrate_damping(neck, P, bias, q_rest, gamma, zeta_t):
+    """Damping per axis, c_k = gamma_axis K_kk (K about the rest posture): every dof starts with
+    the yaw gamma of :func:`calibrate_yaw`; the pitch (then roll) dofs' gamma is raised until
+    the slowest pitch (roll) dominated mode has at least Peng's damping ratio (no pitch- or
+    roll-plane data of the kind: an assumption, stated in the README)."""
+    kdiag = _kdiag(neck, P, bias, q_rest)
     axes = ("pitch", "roll", "yaw")
-    cols = {a: [NECK_DOFS.index(f"neck_{a}"), NECK_DOFS.index(f"head_{a}")] for a in axes}
-    mask = {a: np.isin(np.arange(len(NECK_DOFS)), cols[a]).astype(float) for a in axes}
+    cols = {a: _axis_dofs(a) for a in axes}
 
     def damping(g):
-        return kdiag * sum(g[a] * mask[a] for a in axes)
-
-    def mode_of(modes, a):
-        cands = [md for md in modes if md["shape"][cols[a]].sum() / md["shape"].sum() > 0.5]
-        return min(cands, key=lambda md: md["freq_hz"]) if cands else None
+        return _axis_damping(kdiag, g)
 
     def share(md, a):
         return md["shape"][cols[a]].sum() / md["shape"].sum()
@@ -296,25 +338,17 @@ def calibrate_damping(neck, P, bias):
     def modes_for(gg):
         return ps.linear_modes(neck, make(P, damping(gg), bias), q_rest)[0]
 
-    # 1. one gamma for every dof: the most yaw-dominated mode gets Peng's ratio
-    def f_yaw(x):
-        modes = modes_for(dict.fromkeys(axes, x))
-        return max(modes, key=lambda md: share(md, "yaw"))["zeta"] - zeta_t
+    g = dict.fromkeys(axes, gamma)
 
-    g0 = brentq(f_yaw, 1e-4, 0.2, xtol=1e-6)
-    g = dict.fromkeys(axes, g0)
-
-    # 2. pitch dofs: the slow head-neck pendulum mode gets the same ratio
-    def f_pitch(x):
-        modes = [md for md in modes_for(dict(g, pitch=x)) if share(md, "pitch") > 0.5]
+    def f_axis(x, a):
+        modes = [md for md in modes_for(dict(g, **{a: x})) if share(md, a) > 0.5]
         return min(modes, key=lambda md: md["freq_hz"])["zeta"] - zeta_t if modes else 1.0
 
-    try:
-        g["pitch"] = brentq(f_pitch, g0, 20 * g0, xtol=1e-6)
-    except ValueError:
-        pass  # already damped enough with g0
+    for a in ("pitch", "roll"):
+        if f_axis(gamma, a) < 0:
+            g[a] = brentq(f_axis, gamma, 20 * gamma, args=(a,), xtol=1e-6)
     modes, *_ = ps.linear_modes(neck, make(P, damping(g), bias), q_rest)
-    return damping(g), g, zeta_t, q_rest, ok, mode_of(modes, "yaw"), modes, K
+    return damping(g), g, modes
 
 
 def euler_margin(neck, p, q):
@@ -357,7 +391,10 @@ def plots(out: Path, rows, series, r23, neck, p, rom_rep, step):
     plt.close(fig)
     # 2. lumped joints: series of the level medians vs the calibrated curve
     fig, axs = plt.subplots(1, 2, figsize=(11, 4.5))
-    for ax, joint, di in ((axs[0], "lower", 0), (axs[1], "upper", 3)):
+    for ax, joint, di in (
+        (axs[0], "lower", NECK_DOFS.index("neck_pitch")),
+        (axs[1], "upper", NECK_DOFS.index("head_pitch")),
+    ):
         qq = np.linspace(-1.3, 1.4, 400)
         q6 = np.zeros((400, 6))
         q6[:, di] = qq
@@ -481,27 +518,56 @@ def main(argv=None):
     print(f"   C3-C2 = {r23:.3f} x C4-C3 (HYOID pitch shares)")
     for j, f in fits.items():
         print(f"   fit {j}: " + ", ".join(f"{k} {v:.3f}" for k, v in f.items()))
-    P = initial_params(fits, model)
-    scales, rom_rep = calibrate_rom(neck, P, quick=args.quick)
-    P = with_rom_scale(P, scales)
-    print(f"3. ROM scales (lateral/axial: end angles x s): {scales}")
+    P0 = initial_params(fits, model)
+    P0["k_tone"] = np.zeros(len(NECK_DOFS))
+    fn_t, zeta_t = ps.second_order_from_peak(PENG_PEAK_DB, PENG_HZ)
+    print(f"   Peng et al. 1996: {PENG_PEAK_DB} dB at {PENG_HZ} Hz = trunk-driven 2nd order with "
+          f"natural frequency {fn_t:.3f} Hz, damping ratio {zeta_t:.3f}")
+    prev = None
+    for it in range(ITERATIONS):  # the yaw tone moves the axial ROM: alternate to a fixed point
+        scales, rom_rep = calibrate_rom(neck, P0, quick=args.quick)
+        P = with_rom_scale(P0, scales)
+        bias = neutral_bias(neck, P)
+        P, dk, lam0, lam1 = stabilise(neck, P, bias)
+        q_rest, ok = ps.rest_posture(neck, make(P, bias=bias))
+        P, gamma, peak = calibrate_yaw(neck, P, bias, q_rest)
+        P0["k_tone"] = P["k_tone"].copy()
+        print(f"   iteration {it + 1}: ROM scales {scales}; pitch/roll tone {dk:.2f}, yaw tone "
+              f"{P['k_tone'][_axis_dofs('yaw')[0]]:.2f} N m/rad; yaw response peak "
+              f"{peak[0]:.3f} Hz, {peak[1]:.2f} dB; gamma {gamma:.4f} s")
+        now = np.array([scales["lateral"], scales["axial"]])
+        if prev is not None and np.abs(now - prev).max() < 2e-3:
+            break
+        prev = now
     for k, v in rom_rep.items():
         print(
             f"   {k}: arc unscaled {v['arc_unscaled']:.1f} -> {v['arc']:.1f} deg "
             f"(target {FERRARIO[k][0]:.0f} +- {FERRARIO[k][1]:.0f})"
         )
-    bias = neutral_bias(neck, P)
     print(f"   neutral bias (N m, upright 1 g): {np.round(bias, 3).tolist()}")
-    P, dk, lam0, lam1 = stabilise(neck, P, bias)
     print(
         f"   stability: lowest neutral stiffness eigenvalue {lam0:.2f} -> {lam1:.2f} N m/rad "
-        f"(pitch tone stiffness {dk:.2f} N m/rad, saturating beyond {THETA_TONE} rad)"
+        f"(pitch/roll tone stiffness {dk:.2f} N m/rad, saturating beyond {THETA_TONE} rad)"
     )
-    damping, gamma, zeta_t, q_rest, ok, _yaw, modes, _K = calibrate_damping(neck, P, bias)
-    p = make(P, damping, bias)
+    _, gamma_axes, _ = calibrate_damping(neck, P, bias, q_rest, gamma, zeta_t)
+    # the raised pitch/roll damping couples into the yaw response: solve the yaw pair again
+    fixed = {a: gamma_axes[a] for a in ("pitch", "roll")}
+    P, gamma, peak = calibrate_yaw(neck, P, bias, q_rest, fixed=fixed)
+    gamma_axes = {**fixed, "yaw": gamma}
+    damping = _axis_damping(_kdiag(neck, P, bias, q_rest), gamma_axes)
+    _, _, M_rest = ps.linear_modes(neck, make(P, damping, bias), q_rest)
+    # end-of-range damping: 2 zeta sqrt(M_kk) (M_kk: each dof's inertia at rest, torso fixed),
+    # so each dof's stiffening spring alone has the neutral neck's damping ratio zeta
+    # (passive.damping_coefficient). No data on the damping of the stiff end of the range were
+    # read here: this carries Peng et al.'s ratio over to it (an assumption; passive_damping
+    # scales both)
+    end_damping = 2.0 * zeta_t * np.sqrt(np.diag(M_rest))
+    p = make(P, damping, bias, end_damping)
+    modes, *_ = ps.linear_modes(neck, p, q_rest)
     margin = euler_margin(neck, p, q_rest)
     print(f"   explicit-damping step margin dt*max eig(M^-1 C) = {margin:.3f} (Euler: < 2)")
-    print(f"4. damping: zeta target {zeta_t:.3f} (Peng 5.2 dB); gamma (s) {gamma}")
+    print(f"4. damping: zeta target {zeta_t:.3f} (Peng 5.2 dB, trunk-driven); gamma (s) "
+          f"{gamma_axes}; response peak {ps.response_peak(neck, p, q_rest)}")
     print(
         f"   rest posture with gravity (deg): {np.round(np.rad2deg(q_rest), 1).tolist()} "
         f"converged {ok}"
@@ -536,7 +602,7 @@ def main(argv=None):
     checks["release_vs_linear_max_rel_error"] = err
     print(f"   MuJoCo release vs linear model: max error {100 * err:.1f} % of the displacement")
     for label, ax in (("yaw", "yaw"), ("pitch", "pitch")):
-        cols = [NECK_DOFS.index(f"neck_{ax}"), NECK_DOFS.index(f"head_{ax}")]
+        cols = _axis_dofs(ax)
         md = max(modes_final, key=lambda x: x["shape"][cols].sum() / x["shape"].sum())
         shape = np.real(md["vector"])
         tt, qq = ps.step_response(neck, p, q_rest, np.deg2rad(1.0) * shape, t_end=4.0)
@@ -552,6 +618,7 @@ def main(argv=None):
             **{k: np.asarray(v).tolist() for k, v in P.items()},
             "damping": np.asarray(damping).tolist(),
             "bias": np.asarray(bias).tolist(),
+            "end_damping": np.asarray(end_damping).tolist(),
             "theta_tone": [THETA_TONE] * len(NECK_DOFS),
             "m_end": pv.M_END,
             "m_cap": pv.M_CAP,
@@ -564,7 +631,7 @@ def main(argv=None):
         "rom_report": {k: {kk: vv for kk, vv in v.items()} for k, v in rom_rep.items()},
         "rom_tables": {str(k): v for k, v in table.items()},
         "damping": {
-            "gamma_s": gamma,
+            "gamma_s": gamma_axes,
             "zeta_target": zeta_t,
             "rest_posture_deg": np.rad2deg(q_rest).tolist(),
             "modes": [

@@ -56,9 +56,10 @@ MOMENT_DIRECTIONS = (
 def isometric_moments(model: RiderModel) -> dict[str, float]:
     """Maximum isometric neck moments (N m) per direction at neutral, all muscles fully active.
 
-    About the summed lower (C7-C2 lumped ``neck_*``) + upper (C2-skull lumped ``head_*``) axis
-    of each rotation, i.e. the moment arm of muscle i is ``r_i = dL_i/dq_neck + dL_i/dq_head``
-    (the moment of the head-neck as one segment rotated about both joints together). A muscle
+    About the summed lower (C7-C2 lumped ``neck_*``) + upper (C2-skull: ``head_pitch``,
+    ``head_roll``, and ``atlas_yaw`` for yaw) axis of each rotation, i.e. the moment arm of
+    muscle i is ``r_i = sum_k dL_i/dq_k`` over the dofs turning about that axis (the moment of
+    the head-neck as one segment rotated about both joints together). A muscle
     in tension ``F`` produces a moment ``-r_i F`` about that axis (tension shortens the tendon);
     in direction ``s = +-1`` only muscles with ``s * r_i < 0`` contribute::
 
@@ -73,9 +74,9 @@ def isometric_moments(model: RiderModel) -> dict[str, float]:
     fmax = model.f0 * np.cos(model.pennation)
     out = {}
     for name, axis, sign in MOMENT_DIRECTIONS:
-        lower, upper = f"neck_{axis}", f"head_{axis}"
-        assert lower in NECK_DOFS and upper in NECK_DOFS
-        arm = r[:, vadr[lower]] + r[:, vadr[upper]]
+        dofs = [j for j in NECK_DOFS if j.endswith(f"_{axis}")]
+        assert len(dofs) == 2, dofs  # one lower, one upper joint per axis
+        arm = sum(r[:, vadr[j]] for j in dofs)
         out[name] = float(np.sum(fmax * np.maximum(0.0, -sign * arm)))
     return out
 

@@ -93,7 +93,8 @@ def native_rollout(model, cfg, p, scen: sc.Scenario):
     d.qvel[:] = 0.0
     d.qvel[st.v_veh] = ref_all[1][0]
     mujoco.mj_kinematics(m, d)
-    ang0 = plant.head_angles(jnp.asarray(d.xmat[model.head_body].reshape(3, 3))).at[2].set(0.0)
+    xmat0 = jnp.asarray(d.xmat[model.head_body].reshape(3, 3))
+    ang0 = plant.sensed_angles(st, xmat0, jnp.asarray(d.qpos)).at[2].set(0.0)
     delay_steps = int(np.ceil(cfg.max_delay / model.dt))
     state = plant.plant_init(st, p, ang0, delay_steps, jnp.float64)
 

@@ -128,7 +128,7 @@ def test_matches_mujoco_head_and_frames():
         ({"neck_pitch": 0.9, "head_pitch": 0.8}, [(0.9 + 0.8) / DEG, 0, 0]),  # 97 deg flexion
         ({"neck_pitch": -1.0, "head_pitch": -0.7}, [-1.7 / DEG, 0, 0]),
         ({"neck_roll": 0.3, "head_roll": 0.1}, [0, 0.4 / DEG, 0]),
-        ({"neck_yaw": 0.5, "head_yaw": 0.6}, [0, 0, 1.1 / DEG]),
+        ({"neck_yaw": 0.5, "atlas_yaw": 0.6}, [0, 0, 1.1 / DEG]),
         ({"veh_yaw": 1.2, "neck_pitch": 0.5}, [0.5 / DEG, 0, 0]),  # heading removed
     ]
     for setq, want in cases:

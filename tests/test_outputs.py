@@ -18,6 +18,7 @@ import pytest
 
 from mjx_rider import plots, series
 from mjx_rider.csvio import read_table
+from mjx_rider.motion_formats import G0
 from tuning import cli
 
 DURATION = "1.6"  # the golden simulate case's length: one compiled shape for both
@@ -97,7 +98,7 @@ def test_summary_metrics_recomputed_from_the_csv(sled_run):
         for name in ("input_ax_mps2", "input_ay_mps2"):
             assert s["input_peak_abs"][name] == pytest.approx(np.max(np.abs(tab[name][ev])),
                                                               **tol)
-        assert s["input_peak_abs"]["input_ax_mps2"] == pytest.approx(1.7 * 9.81, rel=1e-6)
+        assert s["input_peak_abs"]["input_ax_mps2"] == pytest.approx(1.7 * G0, rel=1e-6)
         assert [ph["label"] for ph in s["phases"]] == ["+1.7 g"]
 
 

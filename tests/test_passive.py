@@ -134,8 +134,9 @@ def test_diverged_rule():
     assert bool(pv.diverged(ok, jnp.array([0.0, 200.0]), p))
     assert bool(pv.diverged(jnp.array([jnp.nan, 0.0]), jnp.zeros(2), p))
     # a head at 100 deg of flexion spread over the joints inside their range is not a run-away
-    cal = pv.load_params()
-    q = jnp.zeros(6).at[0].set(np.deg2rad(65)).at[3].set(np.deg2rad(35))
+    cal = pv.load_params(dofs=NECK_DOFS)
+    i, j = NECK_DOFS.index("neck_pitch"), NECK_DOFS.index("head_pitch")
+    q = jnp.zeros(6).at[i].set(np.deg2rad(65)).at[j].set(np.deg2rad(35))
     assert not bool(pv.diverged(q, jnp.zeros(6), cal))
 
 
@@ -150,7 +151,7 @@ def neck():
 
 @pytest.fixture(scope="module")
 def cal():
-    return pv.load_params()
+    return pv.load_params(dofs=NECK_DOFS)
 
 
 def test_fit_reproduces_the_nightingale_series():
@@ -184,8 +185,9 @@ def test_whole_neck_rom_flexion_extension_and_lateral_within_ferrario(neck, cal)
     assert abs(_arc(neck, cal, 0, 1) - 77.0) <= 12.0
 
 
-@pytest.mark.xfail(strict=True, reason="muscle parallel elastic limits axial ROM (models/README)")
 def test_whole_neck_rom_axial_within_ferrario(neck, cal):
+    # failed before issue 9's phase 2 (102.6 deg): trapezius, SCM and levator stretched at
+    # neutral resisted rotation; fixed by the neutral tendon slack rule (models/README.md)
     assert abs(_arc(neck, cal, 2, 2) - 155.0) <= 14.0
 
 
@@ -203,10 +205,22 @@ def test_release_matches_the_linearised_model_in_native_mujoco(neck, cal):
     t, q = ps.step_response(neck, cal, np.zeros(6), dq0, t_end=1.5)
     ql = ps.linear_response(K, M, np.asarray(cal.damping), dq0, t)
     assert np.abs(q - ql).max() < 0.05 * np.abs(dq0).max()
-    # and the yaw mode has Peng et al.'s damping ratio (5.2 dB peak -> 0.29)
-    yi = [NECK_DOFS.index("neck_yaw"), NECK_DOFS.index("head_yaw")]
-    yaw = max(modes, key=lambda md: md["shape"][yi].sum() / md["shape"].sum())
-    assert yaw["zeta"] == pytest.approx(0.287, abs=0.01)
+    del modes
+
+
+def test_trunk_yaw_response_peaks_as_peng(neck, cal):
+    """Peng, Hain & Peterson 1996 (abstract): the reflex-free head driven by trunk rotation is
+    a 2nd-order underdamped system with a 5.2 dB resonant peak at 2.1 Hz (the calibration's
+    target); and the linear response equals the modal sum of the same model (oracle for
+    ``base_yaw_response``: the transfer function at 0 Hz is 1, the head follows the trunk)."""
+    f, db = ps.response_peak(neck, cal, np.zeros(6))
+    assert f == pytest.approx(2.1, abs=0.02)
+    assert db == pytest.approx(5.2, abs=0.05)
+    h0 = ps.base_yaw_response(neck, cal, np.zeros(6), [1e-4])[0]
+    assert abs(h0 - 1.0) < 1e-4
+    fn, zeta = ps.second_order_from_peak(5.2, 2.1)
+    r = ps.transmissibility(np.linspace(0.5, 5, 2000), fn, zeta)
+    assert 20 * np.log10(r.max()) == pytest.approx(5.2, abs=1e-3)
 
 
 def test_damping_is_stable_with_the_models_euler_step(neck, cal):

@@ -20,7 +20,7 @@ def spec():
         Free("roll.kd", 0.0, 5.0),
         Free("delay", 0.0, 0.12),
         Free("cocontraction[1]", 0.0, 0.5),
-        Free("strength", 0.5, 2.0, log=True),
+        Free("passive_damping", 0.5, 2.0, log=True),
     )
     return ParamSpec(free, rp.default_params())
 
@@ -28,7 +28,7 @@ def spec():
 def test_names_and_dim(spec):
     assert spec.dim == 5
     assert spec.names == ("extensor.kp", "roll.kd", "delay", "cocontraction.extensor",
-                          "strength")
+                          "passive_damping")
 
 
 def test_vector_expands_per_group():
@@ -55,7 +55,7 @@ def test_matrix_field_by_label_index_and_row():
 
 def test_round_trip_inside_bounds(spec):
     base = spec.base  # only the free entries travel through z; the rest comes from the base
-    p = base._replace(delay=jnp.asarray(0.03), strength=jnp.asarray(1.3),
+    p = base._replace(delay=jnp.asarray(0.03), passive_damping=jnp.asarray(1.3),
                       cocontraction=base.cocontraction.at[1].set(0.2),
                       roll=base.roll._replace(kd=jnp.asarray(0.7)),
                       extensor=base.extensor._replace(kp=jnp.asarray(12.0)))
@@ -70,7 +70,7 @@ def test_bounded_and_hand_checked_maps(spec):
     assert float(p.roll.kd) == pytest.approx(2.5, rel=1e-12)
     assert float(p.delay) == pytest.approx(0.06, rel=1e-12)
     assert float(p.extensor.kp) == pytest.approx(np.sqrt(0.1 * 50.0), rel=1e-12)
-    assert float(p.strength) == pytest.approx(1.0, rel=1e-12)
+    assert float(p.passive_damping) == pytest.approx(1.0, rel=1e-12)
     # log map: sigmoid(z) = 1/4 -> a quarter of the way in log space
     z = jnp.zeros(spec.dim).at[0].set(np.log(1 / 3))
     kp = float(spec.to_params(z).extensor.kp)
@@ -110,13 +110,13 @@ def test_jit_vmap_grad(spec):
 
 
 def test_from_params_clips_outside(spec):
-    p = rp.default_params(delay=0.14, strength=10.0)  # both beyond hi (inside rp.BOUNDS)
+    p = rp.default_params(delay=0.14, passive_damping=10.0)  # both beyond hi (inside rp.BOUNDS)
     z = spec.from_params(p)
     assert np.all(np.isfinite(np.asarray(z)))
     q = spec.to_params(z)
     assert float(q.delay) == pytest.approx(0.12, rel=1e-6)
     viol = spec.violations(p)
-    assert viol == pytest.approx({"delay": 0.02, "strength": 8.0})
+    assert viol == pytest.approx({"delay": 0.02, "passive_damping": 8.0})
     assert spec.violations(q) == {}
 
 
@@ -159,8 +159,8 @@ def test_bad_bounds_name_field_and_values():
     with pytest.raises(InputError,
                        match=r"delay: lower bound lo=0\.2 must be < upper bound hi=0\.1"):
         Free("delay", 0.2, 0.1)
-    with pytest.raises(InputError, match="strength: log=True needs lo > 0"):
-        Free("strength", 0.0, 2.0, log=True)
+    with pytest.raises(InputError, match="passive_damping: log=True needs lo > 0"):
+        Free("passive_damping", 0.0, 2.0, log=True)
     with pytest.raises(InputError, match=r"roll\.ki: init=200"):
         Free("roll.ki", 0.0, 100.0, init=200.0)
     with pytest.raises(InputError, match="given twice: delay"):
@@ -169,13 +169,13 @@ def test_bad_bounds_name_field_and_values():
 
 def test_save_load_json(tmp_path, spec):
     path = tmp_path / "spec.json"
-    base = rp.default_params(delay=0.02, strength=1.5)
+    base = rp.default_params(delay=0.02, passive_damping=1.5)
     s = ParamSpec(spec.free, base)
     s.save(path)
     d = json.loads(path.read_text())  # readable JSON: names, bounds, base params
     assert d["free"][0] == {"name": "extensor.kp", "lo": 0.1, "hi": 50.0, "init": None,
                             "spread": 0.25, "log": True}
-    assert d["base"]["delay"] == 0.02 and d["base"]["strength"] == 1.5
+    assert d["base"]["delay"] == 0.02 and d["base"]["passive_damping"] == 1.5
     t = ParamSpec.load(path)
     assert t.free == s.free
     z = jnp.linspace(-2, 2, s.dim)
@@ -215,6 +215,12 @@ def test_presets():
     assert f.dim == 9 + 1 + len(GROUPS) + 2
     assert "delay" in f.names and "tau_deact" in f.names
     assert f.free[f.names.index("delay")].hi == 0.12
-    m = model_spec()
-    assert m.names == ("strength", "passive_stiffness")
-    assert (m.free[0].lo, m.free[0].hi, m.free[1].lo, m.free[1].hi) == (0.5, 2.0, 0.25, 4.0)
+    m = model_spec()  # the calibrated plant quantities of the human-neck issue
+    dirs = ("flexion", "extension", "lateral", "axial")
+    assert m.names == (*(f"strength.{g}" for g in GROUPS),
+                       *(f"passive_stiffness.{d}" for d in dirs),
+                       *(f"passive_rom.{d}" for d in dirs),
+                       "passive_k0", "passive_tone", "passive_damping")
+    assert (m.free[0].lo, m.free[0].hi, m.free[5].lo, m.free[5].hi) == (0.5, 2.0, 0.25, 4.0)
+    assert all(f.log for f in m.free)
+    assert m.violations(m.base) == {}  # the calibrated defaults lie inside

@@ -35,10 +35,11 @@ from mujoco import mjx
 from mjx_rider import plant, rollout
 from mjx_rider import scenarios as sc
 from mjx_rider.model import NECK_DOFS, load
+from mjx_rider.motion_formats import G0
 from mjx_rider.params import passive_params
 
 A = 3.0  # m/s^2, forward acceleration
-G = 9.81  # m/s^2, the model's gravity
+G = G0  # m/s^2, standard gravity: the model's (one "g" everywhere, issue 9)
 RAMP = 0.5  # s
 DURATION = 2.0  # s: ramp 0.5 s + 1.5 s hold (settled to < 1e-3 deg, see the docstring)
 AVERAGE = 0.3  # s, equilibrium = mean of the last AVERAGE seconds

@@ -12,12 +12,14 @@ field that is not free::
 Names are paths into ``RiderParams`` (the fields and shapes are read from ``default_params``):
 
 * ``"<pid>.<gain>"`` for ``pid`` in flexor, extensor, roll, yaw and ``gain`` in kp, ki, kd;
-* a scalar field: ``"delay"``, ``"tau_act"``, ``"tau_deact"``, ``"strength"``,
-  ``"passive_stiffness"``, ``"antiwindup"``, ``"tau_d"``;
+* a scalar field: ``"delay"``, ``"tau_act"``, ``"tau_deact"``, ``"passive_k0"``,
+  ``"passive_tone"``, ``"passive_damping"``, ``"antiwindup"``, ``"tau_d"``;
 * one entry of an array field: ``"cocontraction[1]"`` or ``"cocontraction.extensor"`` (groups as
-  :data:`mjx_rider.model.GROUPS`), ``"recruit[1, 3]"`` or ``"recruit.extensor.roll_ext"`` (row:
-  the flexor/extensor PID); a whole field or row (``"cocontraction"``, ``"recruit.extensor"``)
-  expands to one entry per element, named as above, all with the same bounds.
+  :data:`mjx_rider.model.GROUPS`; ``strength`` likewise), ``"passive_stiffness.axial"`` or
+  ``"passive_rom[2]"`` (directions flexion, extension, lateral, axial), ``"recruit[1, 3]"`` or
+  ``"recruit.extensor.roll_ext"`` (row: the flexor/extensor PID); a whole field or row
+  (``"cocontraction"``, ``"recruit.extensor"``) expands to one entry per element, named as
+  above, all with the same bounds.
 
 ``yaw_on`` and ``feedback`` are switches (0/1), not tunable. The map of an entry is
 ``lo + (hi - lo) * sigmoid(z)``, or with ``log=True`` ``exp(log lo + (log hi - log lo) *
@@ -508,10 +510,19 @@ def fit_spec(base: RiderParams | None = None) -> ParamSpec:
 
 
 def model_spec(base: RiderParams | None = None) -> ParamSpec:
-    """Subject scaling of the plant: muscle strength [0.5, 2] and passive neck stiffness
-    [0.25, 4] (both log, scale factors on the model's values)."""
+    """The plant's calibrated quantities, for fitting a subject: per-group strength [0.5, 2]
+    (x the calibrated default; ``strength.<group>``), the passive neck's stiffening per
+    direction [0.25, 4] (``passive_stiffness.<direction>``) and range of motion per direction
+    [0.75, 1.33] (``passive_rom.<direction>``; Ferrario et al. 2002's arcs vary by +-12-20 deg
+    day to day, Christensen & Nilsson 1998), and its neutral-zone stiffness, resting tone and
+    damping [0.25, 4]; every entry log-scaled. Bounds are on the parameter values (scale
+    factors, 1 = calibrated, except strength whose default is ``params.CALIBRATED_STRENGTH``)."""
     free = (
         Free("strength", 0.5, 2.0, log=True),
         Free("passive_stiffness", 0.25, 4.0, log=True),
+        Free("passive_rom", 0.75, 1.33, log=True),
+        Free("passive_k0", 0.25, 4.0, log=True),
+        Free("passive_tone", 0.25, 4.0, log=True),
+        Free("passive_damping", 0.25, 4.0, log=True),
     )
     return ParamSpec(free, rp.default_params() if base is None else base)
