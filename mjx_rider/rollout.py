@@ -228,7 +228,10 @@ def make_rollout(
 
 @functools.lru_cache(maxsize=8)
 def put_model(model: RiderModel) -> mjx.Model:
-    return mjx.put_model(model.mj)
+    """The MJX model of ``model`` (cached). Built eagerly even when called inside a traced
+    function, so the cache never holds a tracer of that trace."""
+    with jax.ensure_compile_time_eval():
+        return mjx.put_model(model.mj)
 
 
 def status_names(status) -> list[str]:

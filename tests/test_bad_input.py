@@ -349,11 +349,16 @@ BOUND_CASES = [
     ),
     ({"feedback": 2}, "feedback", "2", "must be in [0, 1] (switch)"),
     ({"yaw_on": -1}, "yaw_on", "-1", "must be in [0, 1] (switch)"),
-    ({"strength": 0}, "strength", "0", "must be > 0 (scale factor)"),
-    ({"passive_stiffness": -1}, "passive_stiffness", "-1", "must be >= 0 (scale factor)"),
+    # per-group / per-direction fields: the element is named by its label
+    ({"strength": [1, 0, 1, 1, 1]}, "strength.extensor", "0", "must be > 0 (scale factor)"),
+    ({"strength": 0}, "strength.flexor", "0", "must be > 0 (scale factor)"),  # one number: all
+    ({"passive_stiffness": [1, 1, 1, -1]}, "passive_stiffness.axial", "-1",
+     "must be > 0 (scale factor)"),
+    ({"passive_rom": [1, 0, 1, 1]}, "passive_rom.extension", "0", "must be > 0 (scale factor)"),
+    ({"passive_damping": -1}, "passive_damping", "-1", "must be >= 0 (scale factor)"),
     ({"antiwindup": -10}, "antiwindup", "-10", "must be >= 0 (1/s)"),
     ({"flexor": {"kd": math.nan}}, "flexor.kd", "nan", "not a finite number"),
-    ({"strength": math.inf}, "strength", "inf", "not a finite number"),
+    ({"strength": math.inf}, "strength.flexor", "inf", "not a finite number"),
 ]
 
 
@@ -403,7 +408,11 @@ def test_bounds_edges_are_allowed():
         feedback=0.0,
         yaw_on=1.0,
         strength=1e-6,
-        passive_stiffness=0.0,
+        passive_stiffness=1e-6,
+        passive_rom=1e-6,
+        passive_k0=0.0,
+        passive_tone=0.0,
+        passive_damping=0.0,
         antiwindup=0.0,
         flexor=rp.PID(0.0, 0.0, 0.0),
     )
@@ -504,7 +513,7 @@ def test_spec_inside_the_physical_ranges_loads(tmp_path):
                 {"name": "flexor.kp", "lo": 0.1, "hi": 50, "log": True},
                 {"name": "delay", "lo": 0, "hi": 0.15, "init": 0.03},
                 {"name": "cocontraction", "lo": 0, "hi": 1},
-                {"name": "strength", "lo": 0, "hi": 1e6},  # open at 0: the map never reaches it
+                {"name": "strength.flexor", "lo": 0, "hi": 1e6},  # open at 0: never reached
             ],
             "base": {"tau_d": 0.005},
         },

@@ -3,10 +3,12 @@
 Identifiability (the issue's requirement): a trial synthesised by the simulator with known gains
 and delay plus 0.5 deg Gaussian noise is fitted from a start 25-35 % away from the truth, and the
 fitted parameters must come back within 10 % with an RMS at the noise level. The case is sized
-for a 2-core CPU: a 1 g forward sled step (the head extends, the flexors answer) of 0.5 s after
-a 0.3 s lead-in, the flexor kp, ki and the neural delay free. Its information matrix (J^T J /
-sigma^2, central differences of the rollouts at the truth, 2 ms samples) predicts standard
-errors of about 1.2, 2.3 and 1.4 % for the three, so 10 % is > 4 sigma.
+for a 2-core CPU: a 0.6 g forward sled step (the head extends, the flexors answer) of 0.5 s
+after a 0.3 s lead-in, the flexor kp, ki and the neural delay free. Its information matrix
+(J^T J / sigma^2, central differences of the rollouts at the truth, 2 ms samples) predicts
+standard errors of about 1.3, 2.6 and 1.3 % for the three, so 10 % is > 3.8 sigma. (Until issue 9
+the step was 1 g; with the human-strength neck the flexors saturate at 1 g for 41 % of the trial,
+where kp has no effect, and the fit stalled 38 % off; at 0.6 g they stay below saturation.)
 
 The delay sits on the 1 ms step grid (truth 30 ms, start 40 ms) on purpose: the delay line
 interpolates linearly between steps and the PID differentiates 1-step differences, so the outputs
@@ -85,8 +87,8 @@ def model():
 @pytest.fixture(scope="module")
 def synthetic(model, tmp_path_factory):
     truth = rp.from_dict(TRUTH)
-    scen = sc.sled(model.dt, lead_in=LEAD_IN, accel_g=1.0, t_acc=0.5, t_cruise=0.0, t_brake=0.0)
-    path = tmp_path_factory.mktemp("trials") / "synthetic_sled_1g.csv"
+    scen = sc.sled(model.dt, lead_in=LEAD_IN, accel_g=0.6, t_acc=0.5, t_cruise=0.0, t_brake=0.0)
+    path = tmp_path_factory.mktemp("trials") / "synthetic_sled_0.6g.csv"
     trial = synthesize_trial(
         model, truth, scen, NOISE, seed=3, path=path, settings=SETTINGS, channels=("pitch",)
     )

@@ -295,7 +295,8 @@ def test_recorded_state_agrees_with_the_rollouts_own_outputs(rendered, model):
             d.qpos[:] = q[k]
             mujoco.mj_kinematics(model.mj, d)
             R = d.xmat[model.head_body].reshape(3, 3)
-            pitch, roll = np.arcsin(-R[2, 0]), np.arctan2(R[2, 1], R[2, 2])
+            u = R[:, 2]  # the head's up axis; heading 0 at standstill (models/README.md)
+            pitch, roll = np.arctan2(u[0], u[2]), np.arctan2(-u[1], np.hypot(u[0], u[2]))
             assert np.degrees([pitch, roll]) == pytest.approx(head[k, :2], abs=1e-6)
     assert np.abs(np.load(rendered / "passive.npz")["muscle_activation"]).max() == 0.0
 

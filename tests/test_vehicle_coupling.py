@@ -9,16 +9,17 @@ Both runs use the same rollout code; the second one is an ``mjx.put_model`` of a
 native model with ``opt.gravity`` changed. The vehicle does not rotate, so absolute head angles
 are also angles relative to the vehicle.
 
-Extra damping: the passive head-neck oscillates at ~1.5 Hz with its own ~10 % damping and would
-need many seconds to settle; both runs therefore get the same extra joint damping
-(``dof_damping`` of 3 N m s/rad on each lumped neck joint, integrated implicitly by Euler). A
-damper produces no force at rest, so the equilibria are unchanged; it only brings the settle time
-down to ~1 s. Measured (dt = 1 ms): equilibrium head pitch -8.517 deg in both, difference 1.4e-4
-deg (mean of the last 0.3 s); T1 pitch -1.314 deg, difference 1.5e-5 deg; residual
-peak-to-peak in the averaging window 4e-4 deg (head), 6e-5 deg (T1).
+Extra damping: both runs get the same extra joint damping (``dof_damping`` of 3 N m s/rad on
+each lumped neck joint, integrated implicitly by Euler). A damper produces no force at rest, so
+the equilibria are unchanged; it only makes the approach monotone. With the human passive neck
+(issue 9: a soft neutral zone under 0.3 g of tilt lets the relaxed head sink to ~50 deg of
+extension, where it is held by the stiffening end of its range) the approach is slow: 5.5 s of
+hold (was 1.5 s with the old linear 28 N m/rad neck). Measured (dt = 1 ms): equilibrium head
+pitch -50.213 deg in both, difference 8e-5 deg (mean of the last 0.3 s); T1 pitch -1.408 deg,
+difference 4e-8 deg; residual peak-to-peak in the averaging window 1.2e-4 deg (head).
 
 Tolerances: head pitch 0.01 deg, T1 pitch 0.002 deg: ~20x the residual oscillation left in the
-window (which bounds the error of its mean), and still ~1000x below the effect itself (8.5 deg of
+window (which bounds the error of its mean), and still ~5000x below the effect itself (50 deg of
 extension; a wrong sign or a missing inertial coupling would be off by degrees).
 """
 
@@ -41,7 +42,7 @@ from mjx_rider.params import passive_params
 A = 3.0  # m/s^2, forward acceleration
 G = G0  # m/s^2, standard gravity: the model's (one "g" everywhere, issue 9)
 RAMP = 0.5  # s
-DURATION = 2.0  # s: ramp 0.5 s + 1.5 s hold (settled to < 1e-3 deg, see the docstring)
+DURATION = 6.0  # s: ramp 0.5 s + 5.5 s hold (settled, see the docstring)
 AVERAGE = 0.3  # s, equilibrium = mean of the last AVERAGE seconds
 EXTRA_DAMPING = 3.0  # N m s/rad on each lumped neck joint (both runs)
 CFG = rollout.Settings(record_every=10)

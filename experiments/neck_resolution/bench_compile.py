@@ -3,9 +3,9 @@
     python experiments/neck_resolution/bench_compile.py --variants base2,v3_c1,v4 \\
         --out experiments/results/neck_resolution
 
-Builds the variants (``models/build_variants.py``) into a temp folder, loads each as a
-``RiderModel`` (a copy of ``model.load`` with the variant's neck dofs), builds the rollout from
-``rollout_scratch.py`` (the package's rollout with the neck dofs taken from the model) and, in a
+Builds the variants (``models/build_rider.py``'s ``CHAINS``) into a temp folder, loads each
+with ``model.load`` (the passive neck of a dof the calibration lacks borrowed through
+``passive.ALIASES``), builds the package's rollout and, in a
 FRESH Python process per variant with JAX's persistent compilation cache pointed at an empty
 folder, measures ``jit(...).lower(...).compile()`` (compile) and one run of the paper's 1.7 g sled
 (1 s lead-in + 8 s, 9000 steps of 1 ms, active, ``default_params``), twice: with the MJX model
@@ -29,52 +29,6 @@ HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 
 
-def load_variant(xml: Path):
-    import mujoco
-    import numpy as np
-
-    from mjx_rider.model import CHANNELS, GROUPS, RiderModel
-
-    meta = json.loads(xml.with_name(xml.stem + "_meta.json").read_text())
-    mj = mujoco.MjModel.from_xml_path(str(xml))
-    mus = meta["muscles"]
-    qadr = {mj.joint(j).name: int(mj.jnt_qposadr[j]) for j in range(mj.njnt)}
-    vadr = {mj.joint(j).name: int(mj.jnt_dofadr[j]) for j in range(mj.njnt)}
-    d = mujoco.MjData(mj)
-    mujoco.mj_forward(mj, d)
-    arms = np.zeros((mj.ntendon, mj.nv))
-    mujoco.mju_sparse2dense(arms, d.ten_J, mj.ten_J_rownnz, mj.ten_J_rowadr, mj.ten_J_colind)
-    dofs = meta["neck_dofs"]
-    yaw_arm = sum(arms[:, vadr[k]] for k in dofs if k.endswith("_yaw"))
-    group = np.array([GROUPS.index(m["group"]) for m in mus])
-    channel = np.full(len(mus), -1)
-    for i, m in enumerate(mus):
-        g = m["group"]
-        if g in ("flexor", "extensor"):
-            channel[i] = CHANNELS.index(g)
-        elif g in ("roll_flex", "roll_ext"):
-            channel[i] = CHANNELS.index("roll_left" if m["side"] == "L" else "roll_right")
-        else:
-            channel[i] = CHANNELS.index("yaw_left" if yaw_arm[i] < 0 else "yaw_right")
-    M = np.zeros((mj.nv, mj.nv))
-    mujoco.mj_fullM(mj, d, M)
-    jm = meta["joints"]
-    return RiderModel(
-        mj=mj, path=xml, meta=meta, muscle_names=tuple(m["name"] for m in mus),
-        f0=np.array([m["f0"] for m in mus]), lopt=np.array([m["lopt"] for m in mus]),
-        lts=np.array([m["lts"] for m in mus]), pennation=np.array([m["pennation"] for m in mus]),
-        group=group, channel=channel, qadr=qadr, vadr=vadr,
-        neck_stiffness=np.array([jm[j]["stiffness"] for j in dofs]),
-        neck_damping=np.array([jm[j]["damping"] for j in dofs]),
-        neck_range=np.array([jm[j]["range"] for j in dofs]),
-        level_ratios={j: jm[j]["level_ratios"] for j in dofs},
-        head_body=mj.body("head").id, torso_body=mj.body("torso").id,
-        vehicle_mass=float(mj.body_subtreemass[mj.body("vehicle").id]),
-        vehicle_yaw_inertia=float(M[vadr["veh_yaw"], vadr["veh_yaw"]]),
-        torso_inertia=np.array([M[vadr[j], vadr[j]] for j in ("t1_pitch", "t1_roll")]),
-    )  # fmt: skip
-
-
 def measure(xml: Path) -> dict:
     """Runs in the child process (empty cache set by the parent through the environment)."""
     import jax
@@ -83,18 +37,16 @@ def measure(xml: Path) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    sys.path.insert(0, str(HERE))
-    import rollout_scratch as R
-
-    from mjx_rider import params, scenarios
+    from mjx_rider import model as M
+    from mjx_rider import params, rollout, scenarios
 
     t0 = time.perf_counter()
-    model = load_variant(xml)
-    mx = R.put_model(model)
+    model = M.load(str(xml))
+    mx = rollout.put_model(model)
     drive = scenarios.get("sled", model.dt).drive()
     drive = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), drive)
     p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params.default_params())
-    roll = R.make_rollout(model)
+    roll = rollout.make_rollout(model)
     t_setup = time.perf_counter() - t0
     times = {}
     # (a) model as an argument (tuning, benchmarks, most tests); (b) closed over (simulate/CLI)
@@ -135,7 +87,7 @@ def measure(xml: Path) -> dict:
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--variants", default="base2,v3_c1,v3_mid,v4")
+    ap.add_argument("--variants", default="c1yaw,v4_c1yaw")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/neck_resolution")
     ap.add_argument("--timeout", type=float, default=900.0, help="s per variant (both modes)")
     ap.add_argument("--modes", default="arg,closed", help="arg and/or closed")
@@ -145,13 +97,13 @@ def main():
         print("RESULT " + json.dumps(measure(args.child)), flush=True)
         return
     sys.path.insert(0, str(ROOT / "models"))
-    from build_variants import build_variant
+    from build_rider import build
 
     args.out.mkdir(parents=True, exist_ok=True)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
         for name in args.variants.split(","):
-            xml, meta = build_variant(name)
+            xml, meta = build(chain_name=name)
             path = Path(tmp) / f"{name}.xml"
             path.write_text(xml)
             path.with_name(f"{name}_meta.json").write_text(json.dumps(meta))

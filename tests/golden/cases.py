@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from mjx_rider.model import NECK_DOFS
+
 HERE = Path(__file__).resolve().parent
 ROOT = HERE.parents[1]
 GOLDEN = HERE / "golden.json"
@@ -63,8 +65,7 @@ def run_simulate(tmp: Path) -> dict:
 _COLUMNS = {
     "head": ("head_pitch_deg", "head_roll_deg", "head_yaw_deg"),
     "t1": ("t1_pitch_deg", "t1_roll_deg"),
-    "neck_angles": tuple(f"joint_{d}_deg" for d in ("neck_pitch", "neck_roll", "neck_yaw",
-                                                    "head_pitch", "head_roll", "head_yaw")),
+    "neck_angles": tuple(f"joint_{d}_deg" for d in NECK_DOFS),
     "activation": tuple(f"act_{g}" for g in ("flexor", "extensor", "roll_flex", "roll_ext",
                                              "yaw")),
     "activation_side": ("act_roll_left", "act_roll_right"),
