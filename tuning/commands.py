@@ -1,5 +1,6 @@
 """``mjx-rider tune`` and ``mjx-rider fit``: argument parsing and the calls to the library
-(:func:`tuning.tune.tune`, :func:`tuning.fit.fit`); registered by ``tuning.cli``.
+(:func:`tuning.tune.tune`, :func:`tuning.fit.fit`); registered by ``tuning.cli``, with
+``mjx-rider sensitivity`` (:mod:`tuning.sensitivity_cli`).
 
 Both write into ``--out`` a manifest (``tuning.runlog.RunDir``: config, versions, seeds, input
 sha256), the search's checkpoints and history (``search/``), ``result.json`` (its ``"params"``
@@ -188,7 +189,7 @@ trial files: `mjx-rider formats trial`; spec files: `mjx-rider formats spec`.
 
 
 def add_subcommands(sub) -> None:
-    """Register ``tune``, ``fit`` and ``formats`` on the CLI's subparsers."""
+    """Register ``tune``, ``fit``, ``formats`` and ``sensitivity`` on the CLI's subparsers."""
     from mjx_rider.cli import HelpFormatter
 
     t = sub.add_parser("tune", help="tune gains on scenarios (cmaes | gradient | zn), vs ZN",
@@ -237,14 +238,19 @@ def add_subcommands(sub) -> None:
                    help="which parameters are free, with bounds")
     f.add_argument("--lead-in", type=float, default=1.0, metavar="S",
                    help="settling time simulated before each trial (s; not in the loss)")
+    f.add_argument("--relative-angles", action="store_true",
+                   help="the measured head angles are changes from each trial's first sample "
+                        "(markers zeroed at the start, as in the NBDL sled runs): compare the "
+                        "simulated change from that sample")
     f.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty")
     f.add_argument("--no-plots", action="store_true", help="skip the per-trial PNGs")
     _common(f)
     f.set_defaults(func=cmd_fit)
 
-    from tuning import formats
+    from tuning import formats, sensitivity_cli
 
     formats.add_subcommand(sub)
+    sensitivity_cli.add_subcommand(sub)
 
 
 # ------------------------------------------------------------------------------------------------
@@ -294,6 +300,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
     spec = load_spec(a.spec, a.base, a.init)
     model = _load_model(a)
     config = FitConfig(holdout=tuple(a.holdout), settings=_settings(a), lead_in=a.lead_in,
+                       relative=a.relative_angles,
                        uncertainty=not a.no_uncertainty, plots=not a.no_plots,
                        extra={"command": "fit", "spec_arg": a.spec})
     rd = _run_dir(a.out, a.resume, a.force)

@@ -2,7 +2,9 @@
 the rollout's recorded time base.
 
 * Inputs are built by ``measured_scenarios.from_sled_arrays`` / ``from_vehicle_arrays`` /
-  ``from_t1_arrays``, the code that ``measured_scenarios.from_*_csv`` call after reading a file.
+  ``from_t1_motion``, the code that ``measured_scenarios.from_*_csv`` call after reading a file.
+  Only the head angles are fitted: a trial's displacement channels and extra columns
+  (``Trial.measured`` beyond the angles, ``Trial.extra``) are not used here.
 * The trial's first sample is scenario time 0. A ``lead_in`` (rounded to whole recorded samples)
   of steady motion comes first so the head settles under gravity; it is excluded from the loss
   (the reference starts at the first recorded sample at t = 0).
@@ -48,10 +50,9 @@ def trial_scenario(trial: Trial, dt: float, lead_in: float = 1.0,
         return measured_scenarios.from_vehicle_arrays(trial.name, t_src, cols["x_m"], cols["y_m"],
                                              cols["heading_deg"], dt, z=cols.get("z_m"),
                                              lead_in=lead_in, description=desc)
-    if trial.input_kind == "t1":
-        return measured_scenarios.from_t1_arrays(trial.name, t_src, cols["t1_ax_mps2"],
-                                        cols["t1_az_mps2"], cols["t1_pitch_deg"], dt,
-                                        lead_in=lead_in, t1_height=t1_height, description=desc)
+    if trial.input_kind == "t1":  # sagittal, lateral or oblique: the optional columns may be absent
+        motion = measured_scenarios.T1Motion.from_columns(t_src, cols)
+        return measured_scenarios.from_t1_motion(trial.name, motion, dt, lead_in, t1_height, desc)
     raise InputError(f"trial {trial.name}: unknown input kind {trial.input_kind!r}",
                      path=trial.path)
 
@@ -83,8 +84,10 @@ def lead_in_steps(lead_in: float, dt: float, every: int) -> int:
 
 def prepare_trial(model: RiderModel, trial: Trial,
                   settings: rollout.Settings = DEFAULT_SETTINGS,
-                  lead_in: float = 1.0) -> PreparedTrial:
-    """Scenario and reference of one trial (module docstring: time base, lead-in, mask)."""
+                  lead_in: float = 1.0, relative: bool = False) -> PreparedTrial:
+    """Scenario and reference of one trial (module docstring: time base, lead-in, mask).
+    ``relative``: the measured angles are changes from the trial's first sample (markers
+    zeroed at the start, as in the NBDL runs), so the simulation is compared likewise."""
     dt, every = model.dt, settings.record_every
     rec_dt = every * dt
     n_lead = lead_in_steps(lead_in, dt, every)
@@ -106,15 +109,17 @@ def prepare_trial(model: RiderModel, trial: Trial,
         scen = scen.truncated(need * dt)
     start = n_lead // every
     cols = [meas.get(c) for c in MEASURED_COLUMNS]
-    ref = make_reference(pitch=cols[0], roll=cols[1], start=start)
+    ref = make_reference(pitch=cols[0], roll=cols[1], start=start, relative=relative)
     measured = np.stack([np.zeros(L) if c is None else np.asarray(c) for c in cols], 1)
     chans = np.array([c is not None for c in cols])
     return PreparedTrial(trial, scen, ref, start, t_m, measured, chans)
 
 
 def simulated(pt: PreparedTrial, out) -> np.ndarray:
-    """(L, 2) simulated head pitch, roll (deg) at the reference samples of ``pt``."""
-    return np.asarray(out.head)[pt.start: pt.start + len(pt.t), :2]
+    """(L, 2) simulated head pitch, roll (deg) at the reference samples of ``pt``, as changes
+    from the first one when the reference is relative (``metrics.tracking_rms`` alike)."""
+    comp = np.asarray(out.head)[pt.start: pt.start + len(pt.t), :2]
+    return comp - float(pt.reference.relative) * comp[0]
 
 
 def residuals(prepared: Sequence[PreparedTrial], outputs) -> np.ndarray:
