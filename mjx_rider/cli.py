@@ -100,8 +100,10 @@ def cmd_validate(a: argparse.Namespace) -> int:
     cfg = validation.Config(quick=a.quick, nbdl=Path(a.nbdl) if a.nbdl else None)
     s = validation.run(m, p, Path(a.out), cfg, log=log, force=a.force)
     print(json.dumps(s, indent=1))
-    log(f"wrote {a.out}/ (validation.md, validation.json, figures): {s['passed']} of "
-        f"{s['rated']} rated rows pass")
+    log(
+        f"wrote {a.out}/ (validation.md, validation.json, figures): {s['passed']} of "
+        f"{s['rated']} rated rows pass"
+    )
     return 0
 
 
@@ -177,16 +179,26 @@ def add_subcommands(sub) -> None:
         epilog=VALIDATE_EXAMPLES,
         formatter_class=HelpFormatter,
     )
-    v.add_argument("--params", default=None, metavar="FILE.json",
-                   help="parameters (a params JSON or a tune/fit result.json); default: "
-                   "default_params()")
+    v.add_argument(
+        "--params",
+        default=None,
+        metavar="FILE.json",
+        help="parameters (a params JSON or a tune/fit result.json); default: default_params()",
+    )
     add_model_args(v)
-    v.add_argument("--nbdl", default=None, metavar="DIR",
-                   help="folder of the NBDL runs (nbdl_<8g|12g>_frontal_*.csv); default: "
-                   "$MJX_RIDER_NBDL or shared/data/nbdl beside the repository")
-    v.add_argument("--quick", action="store_true",
-                   help="reduced: one NBDL run per severity, two pulses, the paper's scenarios "
-                   "truncated and not rated, coarse statics (tests)")
+    v.add_argument(
+        "--nbdl",
+        default=None,
+        metavar="DIR",
+        help="folder of the NBDL runs (nbdl_<8g|12g>_frontal_*.csv); default: "
+        "$MJX_RIDER_NBDL or shared/data/nbdl beside the repository",
+    )
+    v.add_argument(
+        "--quick",
+        action="store_true",
+        help="reduced: one NBDL run per severity, two pulses, the paper's scenarios "
+        "truncated and not rated, coarse statics (tests)",
+    )
     v.add_argument("--out", default="out/validate", metavar="DIR", help="output folder")
     v.add_argument("--force", action="store_true", help="replace --out if it already holds files")
     v.set_defaults(func=cmd_validate)

@@ -130,11 +130,15 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
     channel = np.full(len(mus), -1)
     neck_dofs = tuple(meta.get("neck_dofs", ()))
     if not neck_dofs or any(j not in vadr for j in neck_dofs):
-        raise InputError(f"{meta_path.name}: 'neck_dofs' {list(neck_dofs)} must name joints of "
-                         f"{p.name}; regenerate both with models/build_rider.py")
+        raise InputError(
+            f"{meta_path.name}: 'neck_dofs' {list(neck_dofs)} must name joints of "
+            f"{p.name}; regenerate both with models/build_rider.py"
+        )
     if p.parent == models_dir() and neck_dofs != NECK_DOFS:
-        raise InputError(f"{meta_path.name}: neck dofs {list(neck_dofs)} are not model.NECK_DOFS "
-                         f"{list(NECK_DOFS)}; regenerate with models/build_rider.py")
+        raise InputError(
+            f"{meta_path.name}: neck dofs {list(neck_dofs)} are not model.NECK_DOFS "
+            f"{list(NECK_DOFS)}; regenerate with models/build_rider.py"
+        )
     yaw_arm = sum(arms[:, vadr[j]] for j in neck_dofs if j.endswith("_yaw"))
     for i, m in enumerate(mus):
         g = m["group"]

@@ -311,7 +311,9 @@ def build(
         for sname, (b, p) in zip(names, full):
             sites[b].append(f'<site name="{sname}" pos="{_fmt(local(b, p))}"/>')
         tendons.append(
-            f'<spatial name="{name}">' + "".join(f'<site site="{s}"/>' for s in names) + "</spatial>"
+            f'<spatial name="{name}">'
+            + "".join(f'<site site="{s}"/>' for s in names)
+            + "</spatial>"
         )
         meta_muscles.append(_muscle_meta(m, name, full))
 

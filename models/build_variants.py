@@ -25,8 +25,10 @@ def main() -> None:
     for name in args.variants.split(","):
         meta = write(args.out, name, 0.0, chain_name=name)
         dropped = [x["name"] for x in meta["excluded_muscles"]]
-        print(f"{name}: {len(meta['neck_dofs'])} neck dofs, {len(meta['muscles'])} muscles, "
-              f"dropped {dropped}")
+        print(
+            f"{name}: {len(meta['neck_dofs'])} neck dofs, {len(meta['muscles'])} muscles, "
+            f"dropped {dropped}"
+        )
 
 
 if __name__ == "__main__":

@@ -521,8 +521,10 @@ def main(argv=None):
     P0 = initial_params(fits, model)
     P0["k_tone"] = np.zeros(len(NECK_DOFS))
     fn_t, zeta_t = ps.second_order_from_peak(PENG_PEAK_DB, PENG_HZ)
-    print(f"   Peng et al. 1996: {PENG_PEAK_DB} dB at {PENG_HZ} Hz = trunk-driven 2nd order with "
-          f"natural frequency {fn_t:.3f} Hz, damping ratio {zeta_t:.3f}")
+    print(
+        f"   Peng et al. 1996: {PENG_PEAK_DB} dB at {PENG_HZ} Hz = trunk-driven 2nd order with "
+        f"natural frequency {fn_t:.3f} Hz, damping ratio {zeta_t:.3f}"
+    )
     prev = None
     for it in range(ITERATIONS):  # the yaw tone moves the axial ROM: alternate to a fixed point
         scales, rom_rep = calibrate_rom(neck, P0, quick=args.quick)
@@ -532,9 +534,11 @@ def main(argv=None):
         q_rest, ok = ps.rest_posture(neck, make(P, bias=bias))
         P, gamma, peak = calibrate_yaw(neck, P, bias, q_rest)
         P0["k_tone"] = P["k_tone"].copy()
-        print(f"   iteration {it + 1}: ROM scales {scales}; pitch/roll tone {dk:.2f}, yaw tone "
-              f"{P['k_tone'][_axis_dofs('yaw')[0]]:.2f} N m/rad; yaw response peak "
-              f"{peak[0]:.3f} Hz, {peak[1]:.2f} dB; gamma {gamma:.4f} s")
+        print(
+            f"   iteration {it + 1}: ROM scales {scales}; pitch/roll tone {dk:.2f}, yaw tone "
+            f"{P['k_tone'][_axis_dofs('yaw')[0]]:.2f} N m/rad; yaw response peak "
+            f"{peak[0]:.3f} Hz, {peak[1]:.2f} dB; gamma {gamma:.4f} s"
+        )
         now = np.array([scales["lateral"], scales["axial"]])
         if prev is not None and np.abs(now - prev).max() < 2e-3:
             break
@@ -566,8 +570,10 @@ def main(argv=None):
     modes, *_ = ps.linear_modes(neck, p, q_rest)
     margin = euler_margin(neck, p, q_rest)
     print(f"   explicit-damping step margin dt*max eig(M^-1 C) = {margin:.3f} (Euler: < 2)")
-    print(f"4. damping: zeta target {zeta_t:.3f} (Peng 5.2 dB, trunk-driven); gamma (s) "
-          f"{gamma_axes}; response peak {ps.response_peak(neck, p, q_rest)}")
+    print(
+        f"4. damping: zeta target {zeta_t:.3f} (Peng 5.2 dB, trunk-driven); gamma (s) "
+        f"{gamma_axes}; response peak {ps.response_peak(neck, p, q_rest)}"
+    )
     print(
         f"   rest posture with gravity (deg): {np.round(np.rad2deg(q_rest), 1).tolist()} "
         f"converged {ok}"

@@ -41,7 +41,8 @@ def with_theta(base, th):
 def problem():
     model = load()
     scen = pulses.frontal(model.dt, 8.0, tail=0.2, lead_in=0.2)
-    ro, mx = rollout.make_rollout(model, rollout.Settings(record_every=10)), rollout.put_model(model)
+    ro = rollout.make_rollout(model, rollout.Settings(record_every=10))
+    mx = rollout.put_model(model)
     base = strong(default_params())
     drive = scen.drive()
 
