@@ -44,7 +44,8 @@ def text(kind: str | None = None) -> str:
                 + re.sub(r"\n\s*\n", "\n\n", sp.__doc__.strip()) + "\n\nJSON: "
                 "{\"free\": [{\"name\": \"flexor.kp\", \"lo\": 0.5, \"hi\": 50, \"log\": true}, "
                 "{\"name\": \"delay\", \"lo\": 0, \"hi\": 0.12}], \"base\": {...params...}} "
-                "(\"init\" and \"spread\" optional per entry; \"base\" optional).\n",
+                "(\"init\" and \"spread\" optional per entry; \"base\" and \"description\", "
+                "a text for the reader, optional).\n",
     }
     if kind is None:
         return "\n".join(parts[k] for k in KINDS)

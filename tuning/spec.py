@@ -385,13 +385,20 @@ class ParamSpec:
     @classmethod
     def from_dict(cls, d: dict, source: str = "spec") -> ParamSpec:
         """A spec from ``to_dict``'s layout: ``{"free": [{"name", "lo", "hi", "init"?,
-        "spread"?, "log"?}, ...], "base"?: <params.to_dict>}``; anything else is an
+        "spread"?, "log"?}, ...], "base"?: <params.to_dict>, "description"?: text}`` (the
+        description is for the reader: why these parameters and bounds); anything else is an
         ``InputError`` naming ``source``, the entry and the key."""
         if not isinstance(d, dict) or "free" not in d:
             raise InputError(f"{source}: expected an object with keys 'free' (and 'base')")
-        unknown = sorted(set(d) - {"free", "base"})
+        unknown = sorted(set(d) - {"free", "base", "description"})
         if unknown:
-            raise InputError(f"{source}: unknown key(s) {unknown}; a spec has 'free' and 'base'")
+            raise InputError(
+                f"{source}: unknown key(s) {unknown}; a spec has 'free', 'base' and "
+                "'description'"
+            )
+        if not isinstance(d.get("description", ""), str):
+            what = kind_of(d["description"])
+            raise InputError(f"{source}: 'description' must be text, got {what}")
         if not isinstance(d["free"], list):
             raise InputError(
                 f"{source}: 'free' must be a list of entries {{name, lo, hi, ...}}, "

@@ -1,0 +1,57 @@
+"""The tuning bases of issue 10 from a fit of the active neck to the NBDL runs.
+
+    python experiments/nbdl_fit/controllers.py FIT_RESULT.json paper|recruit|physio OUT.json
+
+The fitted neck (passive and active properties: strength, passive scales, co-contraction,
+activation dynamics) stays fixed; what changes is the controller the paper's scenarios are
+tuned with:
+
+* ``paper``: the paper's controller: its three PIDs drive only the paper's groups (the pure
+  flexors, the pure extensors, the rollers: ``recruit`` = 0) with no neural delay;
+* ``recruit``: the same, with the fitted recruitment of the other extensor groups by the
+  extensor PID kept (a documented option beyond the paper, reported separately);
+* ``physio``: the physiological controller: the fitted delay and recruitment kept.
+
+The PID gains are then free in ``mjx-rider tune --spec pid --base OUT.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from mjx_rider import params as rp
+
+VARIANTS = ("paper", "recruit", "physio")
+
+
+def controller(fitted: rp.RiderParams, variant: str) -> rp.RiderParams:
+    """``fitted`` with the controller of ``variant`` (module docstring)."""
+    if variant not in VARIANTS:
+        raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    if variant == "physio":
+        return fitted
+    p = fitted._replace(delay=np.asarray(0.0))
+    if variant == "paper":
+        p = p._replace(recruit=np.zeros_like(np.asarray(fitted.recruit)))
+    return p
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("fit_result", type=Path, help="result.json of mjx-rider fit")
+    ap.add_argument("variant", choices=VARIANTS)
+    ap.add_argument("out", type=Path)
+    a = ap.parse_args(argv)
+    p = controller(rp.load(a.fit_result), a.variant)
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    rp.save(a.out, p)
+    print(f"wrote {a.out} ({a.variant} controller on the neck of {a.fit_result})", file=sys.stderr)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

@@ -1,0 +1,106 @@
+#!/usr/bin/env bash
+# Issue 10: fit the active neck to the NBDL 8 g / 12 g calibration runs, then tune the paper's
+# three PIDs on the fitted neck, then rate everything with `mjx-rider validate`.
+#
+#   bash experiments/nbdl_fit/run.sh OUT_DIR [step ...]
+#
+# steps (default: all, in this order; each reads the previous ones' results from OUT_DIR):
+#   fit-cmaes     mjx_rider fit --method cmaes on 14 runs, 6 held out (3 per severity)
+#   fit-gradient  the same by gradient descent (Adam through the rollouts), from the same start
+#   tune-paper    the paper's controller: flexor/extensor/roll PIDs, no delay, the paper's groups
+#                 only (recruit = 0), the fitted neck fixed (controllers.py), mjx_rider tune cmaes
+#   tune-recruit  the same with the fitted recruitment of the other extensors (the option)
+#   tune-physio   the physiological controller: the fitted delay and activation dynamics kept
+#   validate      mjx_rider validate with the paper-tuned and the physiological parameters
+#
+# The NBDL 15 g runs are held out for validation and are not read here. Sizes: POP, GENS (fit
+# CMA-ES), STEPS (fit gradient), TPOP, TGENS (tune), LIMIT_<step> (s) per step; QUICK=1 makes a
+# CPU smoke run (2+2 runs, tiny searches). Each step runs under `timeout`; a step cut off by its
+# limit resumes with the same command (the fits and tunes checkpoint: RESUME=1).
+set -u
+out=${1:?usage: run.sh OUT_DIR [step ...]}
+shift
+steps=("$@")
+[ ${#steps[@]} -eq 0 ] && steps=(fit-cmaes fit-gradient tune-paper tune-recruit tune-physio validate)
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/../.." && pwd)
+data=${NBDL_DIR:-$root/experiments/data/nbdl}
+mkdir -p "$out"
+# the repository's code, installed or not (PYTHON: the interpreter, default python)
+export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
+py=${PYTHON:-python}
+mjx_rider() { "$py" -c 'import sys; from tuning.cli import main; sys.exit(main(sys.argv[1:]))' "$@"; }
+export -f mjx_rider
+export py
+export MJX_RIDER_JAX_CACHE=${MJX_RIDER_JAX_CACHE:-$out/jax_cache}
+
+# The split (fixed, stated in experiments/README.md): per severity the three highest run numbers
+# are held out, the other seven fitted.
+HOLDOUT=(nbdl_8g_frontal_1596 nbdl_8g_frontal_1597 nbdl_8g_frontal_1649
+         nbdl_12g_frontal_1615 nbdl_12g_frontal_1616 nbdl_12g_frontal_1617)
+trials=("$data"/nbdl_8g_frontal_*.csv "$data"/nbdl_12g_frontal_*.csv)
+POP=${POP:-32} GENS=${GENS:-80} STEPS=${STEPS:-60} TPOP=${TPOP:-32} TGENS=${TGENS:-40}
+tune_extra=()
+if [ "${QUICK:-0}" = 1 ]; then
+  trials=("$data"/nbdl_8g_frontal_1587.csv "$data"/nbdl_8g_frontal_1649.csv
+          "$data"/nbdl_12g_frontal_1607.csv "$data"/nbdl_12g_frontal_1617.csv)
+  HOLDOUT=(nbdl_8g_frontal_1649 nbdl_12g_frontal_1617)
+  POP=4 GENS=2 STEPS=2 TPOP=4 TGENS=2
+  tune_extra=(--duration 1.5 --zn-points 3 --zn-duration 0.5)
+fi
+resume=()
+[ "${RESUME:-0}" = 1 ] && resume=(--resume) || resume=(--force)
+fit_args=(--trials "${trials[@]}" --holdout "${HOLDOUT[@]}" --relative-angles
+          --spec "$here/spec_nbdl.json" --lead-in 0.5 --record-every 2 --seed 0 --no-progress)
+OBJ=upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2
+
+{
+  date -u +%FT%TZ
+  nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || true
+  "$py" -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__, jax.devices())"
+  git -C "$root" rev-parse HEAD 2>/dev/null || true
+  echo "POP=$POP GENS=$GENS STEPS=$STEPS TPOP=$TPOP TGENS=$TGENS QUICK=${QUICK:-0}"
+} > "$out/environment.txt" 2>&1
+
+run() {  # name default_limit command...
+  local name=$1 limit=$2
+  shift 2
+  local var="LIMIT_${name//-/_}"
+  limit=${!var:-$limit}
+  local t0=$SECONDS
+  echo "== $name (limit ${limit} s): $*" | tee -a "$out/steps.log"
+  timeout "$limit" bash -c '"$@"' _ "$@" > "$out/$name.log" 2>&1
+  local rc=$?
+  echo "== $name: rc $rc, wall $((SECONDS - t0)) s" | tee -a "$out/steps.log"
+}
+
+tune_step() {  # name base_variant
+  local name=$1 variant=$2
+  "$py" "$here/controllers.py" "$out/fit_cmaes/result.json" "$variant" "$out/$variant.json" \
+    || return
+  run "$name" 420 mjx_rider tune --method cmaes --spec pid --base "$out/$variant.json" \
+    --scenarios sled,circle,braking_0.4g --objective "$OBJ" --popsize "$TPOP" \
+    --generations "$TGENS" --seed 0 --no-progress "${tune_extra[@]}" "${resume[@]}" \
+    --out "$out/$name"
+}
+
+for s in "${steps[@]}"; do
+  case $s in
+    fit-cmaes) run fit-cmaes 300 mjx_rider fit "${fit_args[@]}" --method cmaes \
+        --popsize "$POP" --generations "$GENS" "${resume[@]}" --out "$out/fit_cmaes" ;;
+    fit-gradient) run fit-gradient 420 mjx_rider fit "${fit_args[@]}" --method gradient \
+        --steps "$STEPS" --lr 0.05 "${resume[@]}" --out "$out/fit_gradient" ;;
+    tune-paper) tune_step tune-paper paper ;;
+    tune-recruit) tune_step tune-recruit recruit ;;
+    tune-physio) tune_step tune-physio physio ;;
+    validate)
+      q=()
+      [ "${QUICK:-0}" = 1 ] && q=(--quick)
+      for v in paper physio; do
+        [ -f "$out/tune-$v/result.json" ] || continue
+        run "validate-$v" 300 mjx_rider validate --params "$out/tune-$v/result.json" \
+          --nbdl "$data" "${q[@]}" --out "$out/validate_$v" --force
+      done ;;
+    *) echo "unknown step $s" >&2; exit 2 ;;
+  esac
+done
