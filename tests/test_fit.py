@@ -20,8 +20,8 @@ derivative filter (``tau_d``, mjx_rider/control.py) removes the zigzag
 Measured on 2 shared CPU cores, float64: one rollout of the 800-step trial 2-3 s, one gradient
 step (forward + reverse) ~4 s, compiling the gradient ~2 min (the persistent compilation cache,
 tests/conftest.py, skips it on later runs). Gradient test: 20 Adam steps, ~105 s warm, ~3-4 min
-cold. CMA-ES needs ~130 rollouts (popsize 6, 22 generations: ~6.5 min), so it is marked slow;
-the gradient fit stays in the default suite. The resume test uses a 0.3 s case (~75 s).
+cold. CMA-ES needs ~130 rollouts (popsize 6, 22 generations: ~6.5 min), so it is marked slow; so is
+the gradient fit since issue 9 (~400 s on 2 loaded cores: over the default suite's budget). The resume test uses a 0.3 s case (~75 s).
 """
 
 from __future__ import annotations
@@ -64,6 +64,10 @@ TRUTH = {
     "tau_deact": 0.04,
     "cocontraction": [0.017, 0.017, 0.0006, 0.014, 0.049],
     "recruit": [[0, 0, 0, 0, 0], [0, 0, 0, 0.4, 0.91]],
+    # the 5 ms derivative filter the fitting docs advise for delay fits: without it the loss has
+    # a local minimum at every whole millisecond of delay (experiments/README.md, delay zigzag);
+    # with the human-strength neck of issue 9 the unfiltered case stalled 14 % off in kp
+    "tau_d": 0.005,
 }
 # (name, lo, hi, log, start): starts 30 % above / below the truth
 FREE = (
@@ -238,6 +242,7 @@ def _check_identified(rep, spec, truth, trial, tmp_path, model):
     return rel
 
 
+@pytest.mark.slow
 def test_identifiability_gradient(model, synthetic, tmp_path):
     truth, trial = synthetic
     spec = _spec(truth)
