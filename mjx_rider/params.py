@@ -25,6 +25,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider.csvio import InputError
+from mjx_rider.helmet import DEFAULT_COM as HELMET_COM
 from mjx_rider.jsonio import kind_of, read_json
 from mjx_rider.model import GROUPS
 from mjx_rider.passive import DIRECTIONS as PASSIVE_DIRECTIONS
@@ -68,12 +69,16 @@ class RiderParams(NamedTuple):
     # and extensor (row 1) PID outputs, beyond the paper (which uses only the pure flexor and
     # extensor groups: recruit = 0). E.g. recruit[1, roll_ext] = 0.5 lets the pitch PID also
     # use trapezius/levator on both sides.
+    helmet_mass: jax.Array  # kg, a helmet rigid on the head (0: none; mjx_rider.helmet)
+    helmet_com: jax.Array  # (3,) m, its centre of mass from the head's, head frame (x, y, z)
 
 
 # ---- physical ranges ---------------------------------------------------------------------------
 
 MAX_DELAY_S = 0.15  # s, the rollout's delay line (rollout.Settings.max_delay; a test keeps it so)
 MAX_TIME_CONSTANT_S = 1.0  # s, muscles (de)activate in ~10-40 ms (Millard et al. 2013)
+MAX_HELMET_KG = 2.5  # kg, above any motorcycle helmet (~1.3-1.7 kg, SCIENCE.md)
+MAX_HELMET_OFFSET_M = 0.1  # m, per axis: the helmet shell's radius is ~0.15 m
 
 
 class Bound(NamedTuple):
@@ -168,6 +173,15 @@ BOUNDS: dict[str, Bound] = {
     "recruit": Bound(
         0.0, 1.0, "fraction of the PID output", "a group is recruited by 0 (not) to 1 (fully)"
     ),
+    "helmet_mass": Bound(
+        0.0, MAX_HELMET_KG, "kg", "0 = no helmet; motorcycle helmets weigh ~1.3-1.7 kg"
+    ),
+    "helmet_com": Bound(
+        -MAX_HELMET_OFFSET_M,
+        MAX_HELMET_OFFSET_M,
+        "m",
+        "the helmet's centre of mass sits within a few cm of the head's",
+    ),
 }
 # Labels of the axes of array fields, for names in messages (and tuning.spec's names).
 AXIS_LABELS: dict[str, tuple[tuple[str, ...], ...]] = {
@@ -176,6 +190,7 @@ AXIS_LABELS: dict[str, tuple[tuple[str, ...], ...]] = {
     "passive_stiffness": (PASSIVE_DIRECTIONS,),
     "passive_rom": (PASSIVE_DIRECTIONS,),
     "recruit": (("flexor", "extensor"), GROUPS),  # row: pitch PID, column: recruited group
+    "helmet_com": (("x", "y", "z"),),  # head frame: x forward, y left, z up
 }
 
 
@@ -207,6 +222,8 @@ def _defaults() -> RiderParams:
         antiwindup=jnp.asarray(10.0, float),
         tau_d=jnp.asarray(0.0, float),
         recruit=jnp.asarray(rec, float),
+        helmet_mass=jnp.asarray(0.0, float),
+        helmet_com=jnp.asarray(HELMET_COM, float),
     )
 
 

@@ -12,7 +12,8 @@ Constants: :class:`Structure` holds the model's NumPy index maps, per-muscle dat
 calibrated passive neck (static, closed over), :class:`PlantConstants` the plant's fixed
 physical constants that are not fitted (vehicle drive bandwidth, torso restraint, T1 tracking,
 the Hill curve shapes); what is tuned or fitted is in :class:`~mjx_rider.params.RiderParams`
-(gains, per-group strength, the passive neck's scales: :func:`neck_passive`). Gravity is read
+(gains, per-group strength, the passive neck's scales: :func:`neck_passive`; a helmet's share
+of the carried inertias: :func:`carried_inertia`). Gravity is read
 from the model (``opt.gravity``). Head angles: :mod:`mjx_rider.orientation` (continuous through
 90 deg of flexion).
 """
@@ -25,7 +26,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_rider import control, muscle, orientation, passive
+from mjx_rider import control, helmet, muscle, orientation, passive
 from mjx_rider.model import GROUPS, TORSO_DOFS, VEHICLE_DOFS, RiderModel
 from mjx_rider.params import RiderParams
 
@@ -66,10 +67,12 @@ class Structure(NamedTuple):
     group_mask: np.ndarray
     roll_left: np.ndarray
     roll_right: np.ndarray
-    veh_mass: np.ndarray
-    t1_inertia: np.ndarray
+    veh_mass: np.ndarray  # (4,) kg carried by the vehicle's x, y, z slides, kg m^2 about its yaw
+    t1_inertia: np.ndarray  # (2,) kg m^2 about the t1 hinges (both the MJCF's at qpos0, without
+    # a parameter helmet: carried_inertia adds it)
     gravity: np.ndarray  # (4,) acceleration compensated on the vehicle's x, y, z, yaw joints
     head_body: int
+    head: helmet.HeadFrame  # the head's mass properties and neutral geometry (helmet parameters)
     dt: float
 
 
@@ -98,6 +101,7 @@ def structure(model: RiderModel) -> Structure:
         t1_inertia=model.torso_inertia,
         gravity=np.array([0.0, 0.0, -float(model.mj.opt.gravity[2]), 0.0]),
         head_body=int(model.head_body),
+        head=helmet.head_frame(model.mj, model.head_body),
         dt=model.dt,
     )
 
@@ -148,8 +152,17 @@ class Reference(NamedTuple):
     t1_drive: jax.Array  # () 0: restraint springs hold T1, 1: T1 rotation prescribed
 
 
+def carried_inertia(st: Structure, p: RiderParams):
+    """(vehicle drive masses (4,), T1 inertias (2,)) of ``st`` with ``p``'s helmet
+    (``helmet.carried``; exactly ``st``'s own with ``helmet_mass = 0``)."""
+    dm, di = helmet.carried(st.head, p.helmet_mass, p.helmet_com)
+    veh = st.veh_mass + jnp.stack([dm, dm, dm, di[0]])
+    return veh, st.t1_inertia + di[1:]
+
+
 def passive_forces(st: Structure, pc: PlantConstants, p: RiderParams, qpos, qvel, ref: Reference):
     """Generalised forces applied in JAX: neck passive, torso restraint, vehicle drive."""
+    veh_mass, t1_inertia = carried_inertia(st, p)
     qf = jnp.zeros_like(qvel)
     # neck: nonlinear lumped-joint moment-angle curves + tone + bias + damping (mjx_rider.passive)
     qn, vn = qpos[st.q_neck], qvel[st.v_neck]
@@ -158,8 +171,8 @@ def passive_forces(st: Structure, pc: PlantConstants, p: RiderParams, qpos, qvel
     t1_drive = ref.t1_drive
     qt, vt = qpos[st.q_t1], qvel[st.v_t1]
     w = 2 * np.pi * pc.t1_track_hz
-    k_tr = st.t1_inertia * w**2
-    d_tr = st.t1_inertia * 2 * w
+    k_tr = t1_inertia * w**2
+    d_tr = t1_inertia * 2 * w
     k = (1 - t1_drive) * pc.restraint_stiffness + t1_drive * k_tr
     d = (1 - t1_drive) * pc.restraint_damping + t1_drive * d_tr
     target = t1_drive * ref.t1_pos
@@ -169,7 +182,7 @@ def passive_forces(st: Structure, pc: PlantConstants, p: RiderParams, qpos, qvel
     qv, vv = qpos[st.q_veh], qvel[st.v_veh]
     err = qv - ref.veh_pos
     err = err.at[3].set(wrap(err[3]))
-    f = st.veh_mass * (ref.veh_acc + st.gravity - wv**2 * err - 2 * wv * (vv - ref.veh_vel))
+    f = veh_mass * (ref.veh_acc + st.gravity - wv**2 * err - 2 * wv * (vv - ref.veh_vel))
     return qf.at[st.v_veh].set(f)
 
 

@@ -7,9 +7,11 @@ current tendon lengths and velocities without a second forward pass::
     vehicle drive]  -> fwd_actuation -> fwd_acceleration -> Euler
 
 The bracket is :func:`mjx_rider.plant.plant_step`, the one definition of the plant that the
-native-MuJoCo oracle test calls too. Only ``(qpos, qvel, activation, controller state)`` is
-carried through ``lax.scan`` (MJX-NOTES trap 5); ``mjx.Data`` is rebuilt each step from a
-template. A world whose state turns non-finite or
+native-MuJoCo oracle test calls too. Before the scan, the head body of the ``mjx.Model`` gets
+the parameter set's helmet (:func:`mjx_rider.helmet.apply`: mass, centre of mass and inertia
+from ``helmet_mass`` / ``helmet_com``, traced; nothing with ``helmet_mass = 0``). Only
+``(qpos, qvel, activation, controller state)`` is carried through ``lax.scan`` (MJX-NOTES trap
+5); ``mjx.Data`` is rebuilt each step from a template. A world whose state turns non-finite or
 leaves the physical range is frozen at its last good state and flagged, so it cannot poison a
 batch (``status``: 0 ok, 1 diverged, 2 non-finite).
 
@@ -32,7 +34,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from mjx_rider import passive, plant
+from mjx_rider import helmet, passive, plant
 from mjx_rider.model import RiderModel
 from mjx_rider.params import MAX_DELAY_S, RiderParams
 from mjx_rider.scenarios import Drive
@@ -175,6 +177,7 @@ def _initial(prog: _Program, mx, p, drive: Drive):
 
 def _rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive) -> Result:
     cfg, ne = prog.cfg, prog.cfg.record_every
+    mx = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)  # the head wears p's helmet
     d0, carry = _initial(prog, mx, p, drive)
     nrec = drive.veh_pos.shape[0] // ne
     ref = (drive.veh_pos, drive.veh_vel, drive.veh_acc, drive.t1_pos, drive.t1_vel)

@@ -357,6 +357,9 @@ BOUND_CASES = [
     ({"passive_rom": [1, 0, 1, 1]}, "passive_rom.extension", "0", "must be > 0 (scale factor)"),
     ({"passive_damping": -1}, "passive_damping", "-1", "must be >= 0 (scale factor)"),
     ({"antiwindup": -10}, "antiwindup", "-10", "must be >= 0 (1/s)"),
+    ({"helmet_mass": -1}, "helmet_mass", "-1", "must be in [0, 2.5] (kg); 0 = no helmet"),
+    ({"helmet_mass": 3}, "helmet_mass", "3", "must be in [0, 2.5] (kg)"),
+    ({"helmet_com": [0, 0, 0.2]}, "helmet_com.z", "0.2", "must be in [-0.1, 0.1] (m)"),
     ({"flexor": {"kd": math.nan}}, "flexor.kd", "nan", "not a finite number"),
     ({"strength": math.inf}, "strength.flexor", "inf", "not a finite number"),
 ]
@@ -415,6 +418,8 @@ def test_bounds_edges_are_allowed():
         passive_damping=0.0,
         antiwindup=0.0,
         flexor=rp.PID(0.0, 0.0, 0.0),
+        helmet_mass=rp.MAX_HELMET_KG,
+        helmet_com=[-0.1, 0.0, 0.1],
     )
     assert float(p.delay) == pytest.approx(0.15)
 

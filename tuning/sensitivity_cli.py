@@ -29,6 +29,9 @@ EXAMPLES = """examples:
   mjx-rider sensitivity --scenarios sled --spec fit --method sobol --samples 4096 \\
       --outputs peak_pitch_deg,rms_tilt_deg,peak_activation.extensor --out runs/sobol_sled
   mjx-rider sensitivity ... --out runs/sobol_sled --resume         (continue a killed study)
+  mjx-rider sensitivity --scenarios braking_0.4g --spec experiments/spec_helmet.json \
+      --method local --outputs peak_pitch_deg,peak_activation.extensor --out runs/sens_helmet
+                                   (a helmet's mass and centre: RiderParams.helmet_mass, _com)
 rollouts per scenario: local ~D forward rollouts' work in one call (+2D with --fd-step); sobol
   N(D+2), N(2D+2) with --second-order; morris r(D+1) (D = free parameters of --spec).
 outputs: metrics.summary keys over the window from --t-from (deg, s, activation in [0, 1]):

@@ -13,13 +13,15 @@ Names are paths into ``RiderParams`` (the fields and shapes are read from ``defa
 
 * ``"<pid>.<gain>"`` for ``pid`` in flexor, extensor, roll, yaw and ``gain`` in kp, ki, kd;
 * a scalar field: ``"delay"``, ``"tau_act"``, ``"tau_deact"``, ``"passive_k0"``,
-  ``"passive_tone"``, ``"passive_damping"``, ``"antiwindup"``, ``"tau_d"``;
+  ``"passive_tone"``, ``"passive_damping"``, ``"antiwindup"``, ``"tau_d"``, ``"helmet_mass"``
+  (kg, a helmet on the head: ``mjx_rider.helmet``);
 * one entry of an array field: ``"cocontraction[1]"`` or ``"cocontraction.extensor"`` (groups as
   :data:`mjx_rider.model.GROUPS`; ``strength`` likewise), ``"passive_stiffness.axial"`` or
-  ``"passive_rom[2]"`` (directions flexion, extension, lateral, axial), ``"recruit[1, 3]"`` or
-  ``"recruit.extensor.roll_ext"`` (row: the flexor/extensor PID); a whole field or row
-  (``"cocontraction"``, ``"recruit.extensor"``) expands to one entry per element, named as
-  above, all with the same bounds.
+  ``"passive_rom[2]"`` (directions flexion, extension, lateral, axial), ``"helmet_com.z"`` or
+  ``"helmet_com[2]"`` (the helmet's centre of mass from the head's, m, head frame x, y, z),
+  ``"recruit[1, 3]"`` or ``"recruit.extensor.roll_ext"`` (row: the flexor/extensor PID); a
+  whole field or row (``"cocontraction"``, ``"recruit.extensor"``) expands to one entry per
+  element, named as above, all with the same bounds.
 
 ``yaw_on`` and ``feedback`` are switches (0/1), not tunable. The map of an entry is
 ``lo + (hi - lo) * sigmoid(z)``, or with ``log=True`` ``exp(log lo + (log hi - log lo) *
