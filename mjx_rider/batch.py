@@ -13,10 +13,13 @@ Every caller that runs more than one rollout (simulate, the evaluator and gradie
   metrics dict, ...) runs per world inside the compiled call, so a batch of 10,000 worlds does
   not ship 10,000 time series back to the host;
 * **the CPU-vs-accelerator choice** (``mode``): on an accelerator, N x M worlds are ``vmap``-ed
-  in chunks with the chunk's N axis sharded over all local devices; on the CPU, where a ``vmap``
-  over parameter sets is slower per world than one set at a time, the parameter sets run one
-  per call (the M scenarios of a set still ``vmap``-ed). In both the ``mjx.Model`` is closed
-  over, not passed as an argument: XLA folds its index arrays into the program;
+  in chunks with the chunk's N axis sharded over all devices (:func:`batch_devices`: the local
+  ones; every process's after :func:`mjx_rider.distributed.initialize`, each process then
+  getting the full results back); on the CPU, where a ``vmap`` over parameter sets is slower
+  per world than one set at a time, the parameter sets run one per call (the M scenarios of a
+  set still ``vmap``-ed; ``mode="vmap"`` forces the sharded path on CPU devices too).
+  In both the ``mjx.Model`` is closed over, not passed as an argument: XLA folds its index
+  arrays into the program;
 * **chunking** from a memory estimate (:func:`estimate_world_bytes`; ``$MJX_RIDER_EVAL_MEMORY``
   bytes, default half the accelerator's memory or 2 GiB on CPU; ``$MJX_RIDER_CHUNK_SIZE`` or
   ``chunk_size`` fixes it) with one compiled shape (the last chunk padded), and a progress bar;
@@ -40,7 +43,7 @@ import numpy as np
 from jax.sharding import Mesh, NamedSharding, PartitionSpec
 from mujoco import mjx
 
-from mjx_rider import plant, rollout
+from mjx_rider import distributed, plant, rollout
 from mjx_rider import scenarios as sc
 from mjx_rider.csvio import InputError
 from mjx_rider.model import RiderModel
@@ -62,6 +65,15 @@ def use_compile_cache(path: str | os.PathLike, min_compile_s: float = 1.0) -> No
 
 def on_cpu() -> bool:
     return jax.default_backend() == "cpu"
+
+
+def batch_devices(devices: Sequence | None = None) -> list:
+    """The devices a ``vmap``-mode batch shards its chunks over: ``devices``, else all of them:
+    the local devices in one process, every process's (``jax.devices()``) in a multi-process
+    program (:mod:`mjx_rider.distributed`)."""
+    if devices is not None:
+        return list(devices)
+    return list(jax.devices() if distributed.multiprocess() else jax.local_devices())
 
 
 # ------------------------------------------------------------------------------------------------
@@ -183,12 +195,18 @@ class BatchOptions:
     """How a batch runs: ``mode`` (``auto``: one parameter set per call on the CPU, vmap-ed
     chunks elsewhere; ``vmap``; ``loop``), ``chunk_size`` (parameter sets per call in vmap
     mode; None: from the memory budget), ``progress`` (a tqdm bar; None: when there is more
-    than one call), ``devices`` (default: all local devices)."""
+    than one call), ``devices`` (default: :func:`batch_devices`, all local devices; every
+    process's in a multi-process program)."""
 
     mode: str = "auto"
     chunk_size: int | None = None
     progress: bool | None = None
     devices: tuple | None = None
+
+    @property
+    def n_devices(self) -> int:
+        """Devices a ``vmap``-mode chunk is sharded over (:func:`batch_devices`)."""
+        return len(batch_devices(self.devices))
 
 
 class ScenarioInfo(NamedTuple):
@@ -308,8 +326,7 @@ class Batch:
             fn = jax.jit(lambda p, drives, aux: self.reduced(mx, p, drives, aux, reduce))
             out = (fn, None)
         else:
-            devs = list(jax.local_devices() if devices is None else devices)
-            mesh = Mesh(np.array(devs), ("n",))
+            mesh = Mesh(np.array(batch_devices(devices)), ("n",))
             repl = NamedSharding(mesh, PartitionSpec())
             shard = NamedSharding(mesh, PartitionSpec("n"))
 
@@ -354,19 +371,36 @@ class Batch:
         ``reduce(m, outputs, status, aux_m)`` (traced; ``outputs`` are scenario ``m``'s own
         samples, or the padded ones for the default :func:`full_outputs`); ``aux``: one entry
         per scenario (e.g. a measured reference) or None. ``progress``: a tqdm bar (default:
-        when there is more than one call)."""
+        when there is more than one call).
+
+        Several processes (:mod:`mjx_rider.distributed`): every process calls ``run`` with the
+        same batch; in ``vmap`` mode each chunk is spread over all processes' devices and every
+        process gets the full result back; in ``loop`` mode every process runs the whole batch
+        on its own device."""
         n = batch_size(params_batch)
         fn, mesh = self._fn(reduce, devices)
+        spread = mesh is not None and any(d.process_index != jax.process_index()
+                                          for d in mesh.devices.flat)
         if self.loop:
             c, calls = 1, n
         else:
             c = self.chunk(n, chunk_size, mesh.devices.size)
+            if spread:  # one program on every process: the same n, the same chunk shape
+                if len(set(distributed.per_process(n).tolist())) != 1:
+                    raise InputError(f"batch: processes disagree on the number of parameter "
+                                     f"sets: {distributed.per_process(n).tolist()}")
+                c = int(distributed.per_process(c).min())  # all multiples of the device count
             calls = -(-n // c)
         bar = None
-        if (calls > 1) if progress is None else (progress and calls > 1):
+        show = (calls > 1) if progress is None else (progress and calls > 1)
+        if show and jax.process_index() == 0:
             from tqdm import tqdm
 
             bar = tqdm(total=n, desc=f"rollouts {n}x{self.n_scenarios}", unit="set")
+        shard = None if mesh is None else NamedSharding(mesh, PartitionSpec("n"))
+        fixed = (self.drives, aux)
+        if spread:  # global (replicated) arrays of the shared inputs
+            fixed = distributed.global_put(fixed, NamedSharding(mesh, PartitionSpec()))
         parts = []
         try:
             for k in range(calls):
@@ -377,10 +411,14 @@ class Batch:
                     res = jax.tree_util.tree_map(lambda x: np.asarray(x)[None], res)
                 else:
                     idx = np.minimum(np.arange(lo, lo + c), hi - 1)  # pad with the last set
-                    chunk = jax.device_put(strong(take(params_batch, idx)),
-                                           NamedSharding(mesh, PartitionSpec("n")))
-                    args = (chunk, self.drives, aux)
-                    res = self._call(reduce, devices, fn, args, c)
+                    chunk = strong(take(params_batch, idx))
+                    if spread:
+                        chunk = distributed.global_put(chunk, shard)
+                    else:
+                        chunk = jax.device_put(chunk, shard)
+                    res = self._call(reduce, devices, fn, (chunk, *fixed), c)
+                    if spread:  # every process gets the whole chunk's results
+                        res = distributed.gather(res)
                     res = jax.tree_util.tree_map(lambda x, k=hi - lo: np.asarray(x)[:k], res)
                 parts.append(res)
                 if bar is not None:

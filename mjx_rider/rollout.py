@@ -229,9 +229,11 @@ def make_rollout(
 @functools.lru_cache(maxsize=8)
 def put_model(model: RiderModel) -> mjx.Model:
     """The MJX model of ``model`` (cached). Built eagerly even when called inside a traced
-    function, so the cache never holds a tracer of that trace."""
+    function, so the cache never holds a tracer of that trace. On this process's first device:
+    MJX's default, ``jax.devices()[0]``, is process 0's in a multi-process program (in one
+    process the two are the same device)."""
     with jax.ensure_compile_time_eval():
-        return mjx.put_model(model.mj)
+        return mjx.put_model(model.mj, device=jax.local_devices()[0])
 
 
 def status_names(status) -> list[str]:

@@ -156,8 +156,7 @@ class Evaluator:
     def resolve_chunk(self, n: int) -> int:
         """Parameter sets per compiled call for a batch of ``n`` (``Batch.chunk``)."""
         o = self.options
-        n_dev = len(o.devices) if o.devices else len(jax.local_devices())
-        return self.batch.chunk(n, o.chunk_size, n_dev)
+        return self.batch.chunk(n, o.chunk_size, o.n_devices)
 
     def __call__(self, params_batch: RiderParams) -> EvalResult:
         refs = None if all(r is None for r in self.references) else self.references

@@ -272,8 +272,7 @@ def model_problem(model: RiderModel, spec, inputs: ModelInputs) -> Problem:
               "columns": list(cols), "t_from": inputs.t_from, "model": str(model.path),
               "timestep_s": model.dt, "record_every": inputs.settings.record_every,
               "spec": spec.to_dict(), "dtype": str(jnp.zeros(()).dtype)}
-    n_dev = len(o.devices) if o.devices else len(jax.local_devices())
-    chunk = None if batch.loop else batch.chunk(4096, o.chunk_size, n_dev)
+    chunk = None if batch.loop else batch.chunk(4096, o.chunk_size, o.n_devices)
     return Problem(Space.from_spec(spec), cols, run_batch, point, config, chunk,
                    np.asarray(spec.init_values(), float))
 
