@@ -20,8 +20,9 @@ derivative filter (``tau_d``, mjx_rider/control.py) removes the zigzag
 Measured on 2 shared CPU cores, float64: one rollout of the 800-step trial 2-3 s, one gradient
 step (forward + reverse) ~4 s, compiling the gradient ~2 min (the persistent compilation cache,
 tests/conftest.py, skips it on later runs). Gradient test: 20 Adam steps, ~105 s warm, ~3-4 min
-cold. CMA-ES needs ~130 rollouts (popsize 6, 22 generations: ~6.5 min), so it is marked slow; so is
-the gradient fit since issue 9 (~400 s on 2 loaded cores: over the default suite's budget). The resume test uses a 0.3 s case (~75 s).
+cold. CMA-ES needs ~130 rollouts (popsize 6, 22 generations: ~6.5 min), so it is marked slow;
+so is the gradient fit since issue 9 (~400 s on 2 loaded cores: over the default suite's
+budget). The resume test uses a 0.3 s case (~75 s).
 """
 
 from __future__ import annotations
