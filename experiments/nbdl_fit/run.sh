@@ -9,7 +9,9 @@
 #   fit-gradient  the same by gradient descent (Adam through the rollouts), from the same start
 #   tune-paper    the paper's controller: flexor/extensor/roll PIDs, no delay, the paper's groups
 #                 only (recruit = 0), the fitted neck fixed (controllers.py), mjx_rider tune cmaes
-#   tune-recruit  the same with the fitted recruitment of the other extensors (the option)
+#   tune-recruit  the option beyond the paper: the fitted recruitment of the other extensors
+#                 kept, and the flexor PID's recruitment of SCM/scalenes and the yaw group free
+#                 (spec_tune_recruit.json)
 #   tune-physio   the physiological controller: the fitted delay and activation dynamics kept
 #   validate      mjx_rider validate with the paper-tuned and the physiological parameters
 #
@@ -74,11 +76,11 @@ run() {  # name default_limit command...
   echo "== $name: rc $rc, wall $((SECONDS - t0)) s" | tee -a "$out/steps.log"
 }
 
-tune_step() {  # name base_variant
-  local name=$1 variant=$2
+tune_step() {  # name base_variant spec
+  local name=$1 variant=$2 spec=$3
   "$py" "$here/controllers.py" "$out/fit_cmaes/result.json" "$variant" "$out/$variant.json" \
     || return
-  run "$name" 420 mjx_rider tune --method cmaes --spec pid --base "$out/$variant.json" \
+  run "$name" 420 mjx_rider tune --method cmaes --spec "$spec" --base "$out/$variant.json" \
     --scenarios sled,circle,braking_0.4g --objective "$OBJ" --popsize "$TPOP" \
     --generations "$TGENS" --seed 0 --no-progress "${tune_extra[@]}" "${resume[@]}" \
     --out "$out/$name"
@@ -90,13 +92,13 @@ for s in "${steps[@]}"; do
         --popsize "$POP" --generations "$GENS" "${resume[@]}" --out "$out/fit_cmaes" ;;
     fit-gradient) run fit-gradient 420 mjx_rider fit "${fit_args[@]}" --method gradient \
         --steps "$STEPS" --lr 0.05 "${resume[@]}" --out "$out/fit_gradient" ;;
-    tune-paper) tune_step tune-paper paper ;;
-    tune-recruit) tune_step tune-recruit recruit ;;
-    tune-physio) tune_step tune-physio physio ;;
+    tune-paper) tune_step tune-paper paper pid ;;
+    tune-recruit) tune_step tune-recruit recruit "$here/spec_tune_recruit.json" ;;
+    tune-physio) tune_step tune-physio physio pid ;;
     validate)
       q=()
       [ "${QUICK:-0}" = 1 ] && q=(--quick)
-      for v in paper physio; do
+      for v in paper recruit physio; do
         [ -f "$out/tune-$v/result.json" ] || continue
         run "validate-$v" 300 mjx_rider validate --params "$out/tune-$v/result.json" \
           --nbdl "$data" "${q[@]}" --out "$out/validate_$v" --force
