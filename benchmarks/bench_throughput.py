@@ -30,6 +30,7 @@ import csv
 import datetime
 import os
 import platform
+import signal
 import sys
 import time
 from pathlib import Path
@@ -232,23 +233,29 @@ def main(argv=None) -> int:
     base = _device_row(device)
     rows = []
     print("| " + " | ".join(FIELDS[:13]) + " |", flush=True)
-    jobs = [("forward", int(n)) for n in a.batches.split(",") if n] + \
-           [("gradient", int(n)) for n in a.grad_batches.split(",") if n]
-    for kind, n in jobs:
-        try:
-            r = forward(model, scen, n, device) if kind == "forward" else \
-                gradient(model, scen, n, device)
-        except Exception as e:  # out of memory at the largest batches: say so, go on
-            print(f"{kind} batch {n}: {type(e).__name__}: {str(e)[:200]}", flush=True)
-            continue
-        rows.append({**base, **r})
+    # a time limit (SIGTERM) still writes the rows measured so far
+    signal.signal(signal.SIGTERM, lambda *_: sys.exit(124))
+    try:
+        # the baseline first: it is cheap, and every later row is read against it
+        rows.append({**base, **native(model, scen, a.native_batch)})
         _print(rows[-1])
-    if a.paper:
-        rows.append({**base, **paper(model, a.paper, device)})
-        _print(rows[-1])
-    rows.append({**base, **native(model, scen, a.native_batch)})
-    _print(rows[-1])
-    _write(rows, Path(a.out))
+        jobs = [("forward", int(n)) for n in a.batches.split(",") if n] + \
+               [("gradient", int(n)) for n in a.grad_batches.split(",") if n]
+        for kind, n in jobs:
+            try:
+                r = forward(model, scen, n, device) if kind == "forward" else \
+                    gradient(model, scen, n, device)
+            except Exception as e:  # out of memory at the largest batches: say so, go on
+                print(f"{kind} batch {n}: {type(e).__name__}: {str(e)[:200]}", flush=True)
+                continue
+            rows.append({**base, **r})
+            _print(rows[-1])
+        if a.paper:
+            rows.append({**base, **paper(model, a.paper, device)})
+            _print(rows[-1])
+    finally:
+        if rows:
+            _write(rows, Path(a.out))
     return 0
 
 
