@@ -97,7 +97,11 @@ def cmd_validate(a: argparse.Namespace) -> int:
     check_out_dir(a.out, a.force)
     m = M.load(a.model, timestep=a.timestep)
     p = rp.load(a.params) if a.params else rp.default_params()
-    cfg = validation.Config(quick=a.quick, nbdl=Path(a.nbdl) if a.nbdl else None)
+    cfg = validation.Config(
+        quick=a.quick,
+        nbdl=Path(a.nbdl) if a.nbdl else None,
+        params_source=a.params or "default_params()",
+    )
     s = validation.run(m, p, Path(a.out), cfg, log=log, force=a.force)
     print(json.dumps(s, indent=1))
     log(

@@ -57,6 +57,7 @@ class Config:
 
     quick: bool = False
     nbdl: Path | None = None
+    params_source: str = "default_params()"  # what the "default" rows ran with (the header)
 
 
 def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = Config(),
@@ -138,10 +139,13 @@ def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = C
     meta = {"date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "model": str(model.path.name), "quick": config.quick,
             "nbdl_dir": str(nbdl_dir) if nbdl_dir else None, "params": rp.to_dict(params),
+            "params_source": config.params_source,
             "timings_s": timings, "environment": env}
     head = (f"# mjx-rider validate ({meta['date_utc']}, {env['hostname']}, "
             f"{env['devices'].get('backend', '?')}; model {meta['model']}"
-            f"{', quick' if config.quick else ''})")
+            f"{', quick' if config.quick else ''})\n\nParameters: rows marked `default` ran with "
+            f"{config.params_source}; `passive`: no controller and no activation, the same "
+            "plant (strength and passive-neck scales).")
     with staged_dir(out, force) as tmp:
         files = report.plot_statics(tmp, strength, rom, yaw)
         if per_run:

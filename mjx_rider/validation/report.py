@@ -140,7 +140,8 @@ def plot_nbdl(out: Path, per_run: dict) -> list[str]:
                 seen.add("volunteers")
             elif label == "default":
                 ax.plot(t, r["measured_pitch"], color="0.5", lw=0.8)
-            lab = None if label in seen else f"model, {label} parameters"
+            lab = None if label in seen else (
+                "model, passive" if label == "passive" else "model, active (validate's parameters)")
             seen.add(label)
             ax.plot(t, r["model_pitch"], color=colors.get(label, "k"), lw=0.8, label=lab)
         pk, tm = T.NBDL_PEAK[sev]
