@@ -32,6 +32,9 @@ def test_writes_table_json_and_figures(result):
     rows = doc["rows"]
     assert all(r["target"] and r["source"] for r in rows)
     assert {r["passed"] for r in rows} <= {True, False, None}
+    # every row of the main table has its 8 cells (a "|" inside a cell would split it)
+    table = md[md.index("| case |"):].split("\n\n")[0].splitlines()
+    assert all(line.count("|") == 9 for line in table), [x for x in table if x.count("|") != 9]
     # the table's pass marks are the JSON's
     assert md.count("| PASS |") == sum(r["passed"] is True for r in rows)
     assert md.count("| FAIL |") == sum(r["passed"] is False for r in rows)

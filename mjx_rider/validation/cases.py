@@ -127,7 +127,7 @@ def paper_rows(runs: dict, label: str) -> list[Row]:
             rows.append(_rated("circle 0.8 g", "max roll (deg)", label,
                                window_summary(circle)["peak_roll_deg"], T.CIRCLE_ACTIVE_ROLL))
         if brake is not None:
-            rows.append(_rated("braking 0.4 g", "max |pitch| (deg)", label,
+            rows.append(_rated("braking 0.4 g", "max abs(pitch) (deg)", label,
                                window_summary(brake)["peak_pitch_deg"], T.BRAKING_ACTIVE_PITCH))
     else:
         if sled is not None:
@@ -142,7 +142,7 @@ def paper_rows(runs: dict, label: str) -> list[Row]:
                        window_mean(sled, 0, 7.0, 8.0), T.SLED_PASSIVE_BRAKING),
             ]
         if circle is not None:
-            rows.append(_rated("circle 0.8 g", "roll, mean |roll| of the last 2 s (deg)", label,
+            rows.append(_rated("circle 0.8 g", "roll, mean abs(roll) of the last 2 s (deg)", label,
                                window_mean(circle, 1, 6.0, 8.0, absolute=True),
                                T.CIRCLE_PASSIVE_ROLL))
     return rows
