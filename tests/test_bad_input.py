@@ -392,7 +392,7 @@ def test_bounds_table_covers_every_field_and_admits_the_defaults():
     for b in rp.BOUNDS.values():
         assert b.lo < b.hi and b.unit and b.why
     assert rp.validate(p) is p and rp.validate(rp.passive_params()) is not None
-    with pytest.raises(KeyError, match=r"add one in mjx_rider/params\.py"):
+    with pytest.raises(KeyError, match=r"add one in mjx_rider/params_bounds\.py"):
         rp.bound("neck_curve", "k_cubic")
 
 

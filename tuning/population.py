@@ -44,8 +44,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import hashlib
-import inspect
 import math
 from collections.abc import Callable
 from typing import Any, NamedTuple
@@ -55,17 +53,24 @@ import jax.numpy as jnp
 import numpy as np
 
 from tuning import driver
+from tuning.population_evosax import (
+    METHOD_ALIASES,
+    finite_stats,
+    is_population_based,
+    normalize,
+    penalize_failures,
+    prepare_z0,
+    resolve_method,
+    sigma_stats,
+    strategy_and_params,
+    to_device,
+    z0_digest,
+)
 
 __all__ = [
     "METHOD_ALIASES", "STOP_REASONS", "SearchOptions", "SearchResult", "SearchState", "evolution",
     "penalize_failures", "population_search", "population_uncertainty", "resolve_method",
 ]
-
-METHOD_ALIASES = {
-    "cmaes": "CMA_ES", "cma_es": "CMA_ES", "cma": "CMA_ES", "sep_cmaes": "Sep_CMA_ES",
-    "sep_cma_es": "Sep_CMA_ES", "sepcmaes": "Sep_CMA_ES", "ga": "SimpleGA",
-    "simple_ga": "SimpleGA", "de": "DifferentialEvolution", "pso": "PSO",
-}
 
 _RESTART_SALT = 2**31 - 1
 STOP_REASONS = ("generations", "stagnation", "sigma_collapse")  # SearchState.stop indexes it
@@ -109,119 +114,6 @@ class SearchResult:
     final_population: np.ndarray | None = None
     final_losses: np.ndarray | None = None
     elapsed_s: float = 0.0
-
-
-# -- evosax glue ------------------------------------------------------------------------------
-
-
-def resolve_method(method: str) -> str:
-    """Map a user name (``cmaes``, ``sep_cmaes``, any evosax name, case-insensitive) to evosax's."""
-    import evosax.algorithms as algs
-
-    table = algs.algorithms
-    if method in table:
-        return method
-    m = method.lower()
-    if m in METHOD_ALIASES:
-        return METHOD_ALIASES[m]
-    norm = {k.lower().replace("_", ""): k for k in table}
-    key = m.replace("_", "").replace("-", "")
-    if key in norm:
-        return norm[key]
-    raise ValueError(f"unknown method {method!r}; known: {sorted(table)} or "
-                     f"{sorted(METHOD_ALIASES)}")
-
-
-def _is_population_based(name: str) -> bool:
-    import evosax.algorithms as algs
-
-    return name in algs.population_based_algorithms
-
-
-@functools.lru_cache(maxsize=64)
-def _strategy_and_params(name: str, popsize: int, dim: int, dtype: str, sigma0: float):
-    """Cached evosax strategy and params (its jitted ask/tell are keyed on the instance: reuse
-    compiles)."""
-    import evosax.algorithms as algs
-    import optax
-
-    cls = algs.algorithms[name]
-    kwargs = {}
-    if "std_schedule" in inspect.signature(cls.__init__).parameters:
-        kwargs["std_schedule"] = optax.constant_schedule(sigma0)
-    st = cls(population_size=popsize, solution=jnp.zeros((dim,), dtype=dtype), **kwargs)
-    params = st.default_params
-    if hasattr(params, "std_init"):
-        params = params.replace(std_init=jnp.asarray(sigma0, dtype=dtype))
-    return st, params
-
-
-def _to_device(tree):
-    return jax.tree.map(jnp.asarray, tree)
-
-
-def _normalize(tree):
-    """Host round trip: strong dtypes, identical to a checkpoint load (bit-identical resume)."""
-    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)), tree)
-
-
-def penalize_failures(losses: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """``(fitness_for_tell, failed)``: NaN/inf -> distinct finite penalties above the worst.
-
-    All-failed generations get penalties ``1 + j/N`` (the caller skips ``tell`` for them).
-    """
-    losses = np.asarray(losses, dtype=np.float64)
-    failed = ~np.isfinite(losses)
-    out = losses.copy()
-    if failed.any():
-        fin = losses[~failed]
-        if fin.size:
-            worst, best = float(fin.max()), float(fin.min())
-            gap = max(worst - best, 1e-3 * abs(worst), 1e-3)
-        else:
-            worst, gap = 0.0, 1.0
-        j = np.arange(int(failed.sum()), dtype=np.float64)
-        out[failed] = worst + gap * (1.0 + j / losses.size)
-    return out, failed
-
-
-def _sigma_stats(state, dim: int) -> tuple[float, float, np.ndarray | None]:
-    """(sigma, sigma_eff, per-coordinate spread) of a strategy state (NaN if no step size)."""
-    std = getattr(state, "std", None) if state is not None else None
-    if std is None:
-        return math.nan, math.nan, None
-    std = np.asarray(std, dtype=np.float64)
-    sigma = float(np.mean(std))
-    C = getattr(state, "C", None)
-    if C is not None:
-        C = np.asarray(C, dtype=np.float64)
-        diag = np.diag(C) if C.ndim == 2 else C
-        per = std * np.sqrt(np.maximum(diag, 0.0))
-    else:
-        per = np.broadcast_to(std, (dim,)).astype(np.float64)
-    sigma_eff = float(np.max(per)) if per.size else sigma
-    return sigma, sigma_eff, np.array(per)
-
-
-def _finite_stats(losses: np.ndarray) -> dict[str, float]:
-    fin = losses[np.isfinite(losses)]
-    if fin.size == 0:
-        return {"best": math.inf, "mean": math.nan, "median": math.nan, "std": math.nan}
-    return {"best": float(fin.min()), "mean": float(fin.mean()),
-            "median": float(np.median(fin)), "std": float(fin.std())}
-
-
-def _prepare_z0(z0) -> np.ndarray:
-    z0 = np.asarray(z0)
-    if z0.ndim != 1:
-        raise ValueError(f"z0 must be (dim,), got {z0.shape}")
-    if not np.issubdtype(z0.dtype, np.floating):
-        z0 = z0.astype(jnp.zeros(()).dtype)
-    return z0
-
-
-def _z0_digest(z0: np.ndarray) -> str:
-    return hashlib.sha256(np.ascontiguousarray(z0).tobytes() + z0.dtype.str.encode()).hexdigest()
 
 
 # -- the search as a pure init / step pair ----------------------------------------------------
@@ -298,7 +190,7 @@ class _Method:
     def strategy(self, restart: int, z0: np.ndarray):
         """``(strategy, params, popsize)`` of restart ``restart`` (cached: compiles once)."""
         ps = int(self.o.popsize) * 2**restart
-        st, params = _strategy_and_params(self.name, ps, int(z0.shape[0]), str(z0.dtype),
+        st, params = strategy_and_params(self.name, ps, int(z0.shape[0]), str(z0.dtype),
                                           float(self.o.sigma0))
         return st, params, ps
 
@@ -307,7 +199,7 @@ class _Method:
         if self.pop_based:
             return None
         st, params, _ = self.strategy(restart, z0)
-        return _normalize(st.init(_restart_key(key, restart), jnp.asarray(z0), params))
+        return normalize(st.init(_restart_key(key, restart), jnp.asarray(z0), params))
 
 
 def _restart_key(key, restart: int):
@@ -315,7 +207,7 @@ def _restart_key(key, restart: int):
 
 
 def _init(m: _Method, key, z0) -> SearchState:
-    z0, key = _prepare_z0(z0), np.asarray(key)
+    z0, key = prepare_z0(z0), np.asarray(key)
     i0, f0 = np.int64(0), np.float64(math.inf)
     return SearchState(key, z0, m.init_strategy(key, z0, 0), i0, i0, i0, i0, i0, f0, f0,
                        z0.copy(), np.zeros((0, z0.shape[0]), z0.dtype), np.zeros((0,), np.float64))
@@ -330,14 +222,14 @@ def _ask_tell(m: _Method, loss_batch, s: SearchState, restart: int):
         x = z0 + m.o.sigma0 * jax.random.normal(k_ask, (ps, s.z0.shape[0]), s.z0.dtype)
         x = x.at[0].set(z0)
     else:
-        x, asked = strat.ask(k_ask, _to_device(state), params)
+        x, asked = strat.ask(k_ask, to_device(state), params)
     losses = _evaluate(loss_batch, x, ps)
     fit, failed = penalize_failures(losses)
     fit_j = jnp.asarray(fit, dtype=s.z0.dtype)
     if state is None:
-        state = _normalize(strat.init(_restart_key(s.key, restart), x, fit_j, params))
+        state = normalize(strat.init(_restart_key(s.key, restart), x, fit_j, params))
     elif not failed.all():
-        state = _normalize(strat.tell(k_tell, x, fit_j, asked, params)[0])
+        state = normalize(strat.tell(k_tell, x, fit_j, asked, params)[0])
     return state, np.asarray(x), losses, failed
 
 
@@ -345,7 +237,7 @@ def _step(m: _Method, loss_batch, s: SearchState) -> tuple[SearchState, dict[str
     restart = int(s.restart)
     state, x, losses, failed = _ask_tell(m, loss_batch, s, restart)
     n_evals = int(s.n_evals) + x.shape[0]
-    stats = _finite_stats(losses)
+    stats = finite_stats(losses)
     best_loss, best_z = float(s.best_loss), s.best_z
     if stats["best"] < best_loss:
         best_loss, best_z = stats["best"], x[int(np.argmin(losses))].copy()
@@ -354,7 +246,7 @@ def _step(m: _Method, loss_batch, s: SearchState) -> tuple[SearchState, dict[str
         restart_best, since = stats["best"], 0
     else:
         since += 1
-    sigma, sigma_eff, _ = _sigma_stats(state, s.z0.shape[0])
+    sigma, sigma_eff, _ = sigma_stats(state, s.z0.shape[0])
     row = {"generation": int(s.generation), "restart": restart, "popsize": x.shape[0], **stats,
            "best_so_far": best_loss, "sigma": sigma, "sigma_eff": sigma_eff,
            "n_failed": int(failed.sum()), "n_evals": n_evals}
@@ -405,7 +297,7 @@ def evolution(loss_batch: Callable[[jax.Array], Any],
     if o.popsize < 2:
         raise ValueError("popsize must be >= 2")
     name = resolve_method(o.method)
-    m = _Method(name, _is_population_based(name), o)
+    m = _Method(name, is_population_based(name), o)
     return driver.Algorithm(
         init=functools.partial(_init, m), step=functools.partial(_step, m, loss_batch),
         done=lambda s: int(s.stop) != 0, structure=_structure,
@@ -420,8 +312,8 @@ def _summary(res: driver.RunResult, name: str) -> SearchResult:
     s: SearchState = res.state
     final_mean = final_sigma = None
     if s.strategy is not None:
-        _, _, final_sigma = _sigma_stats(s.strategy, s.z0.shape[0])
-        if getattr(s.strategy, "mean", None) is not None and not _is_population_based(name):
+        _, _, final_sigma = sigma_stats(s.strategy, s.z0.shape[0])
+        if getattr(s.strategy, "mean", None) is not None and not is_population_based(name):
             final_mean = np.asarray(s.strategy.mean)
     seen = s.last_pop.shape[0] > 0
     return SearchResult(
@@ -466,13 +358,13 @@ def population_search(loss_batch: Callable[[jax.Array], Any], z0,
     """
     name = resolve_method(options.method)
     options = dataclasses.replace(options, method=name)
-    z0 = _prepare_z0(z0)
+    z0 = prepare_z0(z0)
     o = options
     config = {
         "optimizer": "population_search", "method": name, "popsize": int(o.popsize),
         "sigma0": float(o.sigma0), "seed": int(seed), "restarts": int(o.restarts),
         "patience": int(o.patience), "sigma_tol": float(o.sigma_tol), "dim": int(z0.shape[0]),
-        "dtype": str(z0.dtype), "z0_sha256": _z0_digest(z0), "generations": int(generations),
+        "dtype": str(z0.dtype), "z0_sha256": z0_digest(z0), "generations": int(generations),
     }
     lp = driver.loop(evolution(loss_batch, options), jax.random.PRNGKey(seed), z0,
                      name="population_search", config=config, seeds={"seed": int(seed)},
