@@ -34,15 +34,16 @@ from scipy.optimize import linprog, minimize
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mjx_rider import strength as S  # noqa: E402
+from mjx_rider import strength  # noqa: E402
 from mjx_rider.model import GROUPS  # noqa: E402
 
 LAMBDA = 0.5  # weight of the prior ln(s)^2 (a scale of 2 costs as much as 0.6 SD)
 G = 9.80665  # m/s^2, standard gravity (mjx_rider.motion_formats.G0)
 
 
-def table(m, meta, scales=None, **kw):
-    return S.strength_table(m, meta, scales=scales, **kw)
+def table(m, meta, scales=None, ref="c7_t1", **kw):
+    """``strength.strength_table`` with the group ``scales``; ``kw``: other ``LoadOptions``."""
+    return strength.strength_table(m, meta, strength.LoadOptions(scales=scales, **kw), ref=ref)
 
 
 def calibrate(m, meta, mode="within", z_max=0.9):
@@ -51,7 +52,7 @@ def calibrate(m, meta, mode="within", z_max=0.9):
 
     def cost(x):
         sc = dict(zip(GROUPS, np.exp(np.clip(x, np.log(0.5), np.log(2.0)))))
-        z = np.array(list(S.within_sd(table(m, meta, sc)["principal"]).values()))
+        z = np.array(list(strength.within_sd(table(m, meta, sc)["principal"]).values()))
         if mode == "mean":
             return float(np.sum(z * z)) + LAMBDA * float(np.sum(x * x))
         return float(np.sum(x * x)) + 100.0 * float(np.sum(np.maximum(0.0, np.abs(z) - z_max) ** 2))
@@ -117,15 +118,16 @@ def flexor_need(geo, tau, groups=("flexor",), uniform=False):
     return float(res.x[-1]) if res.status == 0 else float("nan")
 
 
-def main(argv=None):
+def _parse(argv):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--model", type=Path, default=ROOT / "models/rider.xml")
     ap.add_argument("--out", type=Path, default=ROOT / "experiments/results/strength")
-    args = ap.parse_args(argv)
-    m = mujoco.MjModel.from_xml_path(str(args.model))
-    meta = json.loads(args.model.with_name(args.model.stem + "_meta.json").read_text())
-    meta["_path"] = str(args.model)
-    geo = S.geometry(m, meta)
+    return ap.parse_args(argv)
+
+
+def strength_tables(m, meta, geo) -> dict:
+    """The strength tables: lowest joint only, unscaled, the two calibrations' scales and
+    tables, and the force loads."""
     lowest = [k for k in geo.dofs if k.split("_")[0] == geo.dofs[0].split("_")[0]]
     t_one = table(m, meta, balance=lowest)
     t0 = table(m, meta)
@@ -134,9 +136,17 @@ def main(argv=None):
     sc_mean, _ = calibrate(m, meta, "mean")
     t2 = table(m, meta, sc_mean)
     tf = {ref: table(m, meta, load="force", ref=ref) for ref in ("c7_t1", "occipital_condyles")}
+    return {"t_one": t_one, "t0": t0, "sc": sc, "t1": t1, "sc_mean": sc_mean, "t2": t2, "tf": tf}
+
+
+def strength_markdown(T: dict) -> list[str]:
+    """The strength section of ``strength.md`` (lines)."""
+    t_one, t0, sc, t1, sc_mean, t2, tf = (
+        T[k] for k in ("t_one", "t0", "sc", "t1", "sc_mean", "t2", "tf")
+    )
     md = ["## All-joint isometric strength (pure moment on the head, neutral, N m)", ""]
     md.append(
-        S.format_table(
+        strength.format_table(
             {
                 "lowest joint only": t_one,
                 "all joints, HYOID F0": t0,
@@ -154,24 +164,29 @@ def main(argv=None):
         + ", ".join(f"{g} {v:.2f}" for g, v in sc_mean.items()),
         "",
         "z = (model - mean)/SD, unscaled: "
-        + ", ".join(f"{k} {v:+.2f}" for k, v in S.within_sd(t0["principal"]).items()),
+        + ", ".join(f"{k} {v:+.2f}" for k, v in strength.within_sd(t0["principal"]).items()),
         "",
         "z, min-change scales: "
-        + ", ".join(f"{k} {v:+.2f}" for k, v in S.within_sd(t1["principal"]).items()),
+        + ", ".join(f"{k} {v:+.2f}" for k, v in strength.within_sd(t1["principal"]).items()),
         "",
         "Force at the head's centre of mass, moment about C7-T1 / the occipital condyles "
         "(sensitivity to the load model; lateral/axial force cases are ill-posed, see "
         "strength.py):",
         "",
-        S.format_table({"force, C7-T1": tf["c7_t1"], "force, OC": tf["occipital_condyles"]}),
+        strength.format_table({"force, C7-T1": tf["c7_t1"], "force, OC": tf["occipital_condyles"]}),
     ]
+    return md
+
+
+def sled_section(m, meta, geo, sc: dict) -> tuple[list[str], dict]:
+    """The +1.7 g sled's static demand on the flexors: (``strength.md`` lines, JSON)."""
     tau, mom = sled_demand(m, meta, geo)
     need_lp = flexor_need(geo, tau)
     need_uni = flexor_need(geo, tau, uniform=True)
     need_all = flexor_need(geo, tau, groups=tuple(GROUPS))
     sc_f = sc["flexor"]
     flex_only = table(m, meta, {g: (sc[g] if g == "flexor" else 0.0) for g in GROUPS})
-    md += [
+    md = [
         "",
         "## +1.7 g sled, upright (static)",
         "",
@@ -188,30 +203,49 @@ def main(argv=None):
         f"- all-joint flexion strength of the pure flexors alone (scaled): "
         f"{flex_only['principal']['flexion']:.1f} N m",
     ]
+    sled = {
+        "tau": dict(zip(geo.dofs, tau.tolist())),
+        "moment_c7t1": mom.tolist(),
+        "flexors_lp_max_activation": need_lp,
+        "flexors_uniform": need_uni,
+        "all_muscles_lp_max_activation": need_all,
+        "flexor_only_strength": flex_only["principal"],
+    }
+    return md, sled
+
+
+def main(argv=None):
+    args = _parse(argv)
+    m = mujoco.MjModel.from_xml_path(str(args.model))
+    meta = json.loads(args.model.with_name(args.model.stem + "_meta.json").read_text())
+    meta["_path"] = str(args.model)
+    geo = strength.geometry(m, meta)
+    T = strength_tables(m, meta, geo)
+    md = strength_markdown(T)
+    md_sled, sled = sled_section(m, meta, geo, T["sc"])
+    md += md_sled
     text = "\n".join(md)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
     (args.out / "strength.md").write_text(text + "\n")
+    t0, t1, t2 = T["t0"], T["t1"], T["t2"]
     out = {
         "model": str(args.model.relative_to(ROOT))
         if args.model.is_relative_to(ROOT)
         else str(args.model),
         "unscaled": {k: t0[k] for k in ("directions", "principal", "ratio_ext_flex")},
-        "lowest_joint_only": {k: t_one[k] for k in ("directions", "principal", "ratio_ext_flex")},
-        "scales": sc,
-        "scaled": {k: t1[k] for k in ("directions", "principal", "ratio_ext_flex")},
-        "z_scaled": S.within_sd(t1["principal"]),
-        "scales_mean": sc_mean,
-        "scaled_mean": {k: t2[k] for k in ("directions", "principal", "ratio_ext_flex")},
-        "force_load": {r: {k: v[k] for k in ("directions", "principal")} for r, v in tf.items()},
-        "sled_1p7g": {
-            "tau": dict(zip(geo.dofs, tau.tolist())),
-            "moment_c7t1": mom.tolist(),
-            "flexors_lp_max_activation": need_lp,
-            "flexors_uniform": need_uni,
-            "all_muscles_lp_max_activation": need_all,
-            "flexor_only_strength": flex_only["principal"],
+        "lowest_joint_only": {
+            k: T["t_one"][k] for k in ("directions", "principal", "ratio_ext_flex")
         },
+        "scales": T["sc"],
+        "scaled": {k: t1[k] for k in ("directions", "principal", "ratio_ext_flex")},
+        "z_scaled": strength.within_sd(t1["principal"]),
+        "scales_mean": T["sc_mean"],
+        "scaled_mean": {k: t2[k] for k in ("directions", "principal", "ratio_ext_flex")},
+        "force_load": {
+            r: {k: v[k] for k in ("directions", "principal")} for r, v in T["tf"].items()
+        },
+        "sled_1p7g": sled,
     }
     (args.out / "strength.json").write_text(json.dumps(out, indent=1) + "\n")
 

@@ -135,6 +135,12 @@ VALIDATE_EXAMPLES = """examples:
 
 def add_subcommands(sub) -> None:
     """Register the simulator's subcommands on ``sub`` (argparse subparsers)."""
+    _add_simulate(sub)
+    _add_validate(sub)
+    _add_render(sub)
+
+
+def _add_simulate(sub) -> None:
     s = sub.add_parser(
         "simulate",
         help="run one scenario, active rider beside the passive one",
@@ -173,6 +179,9 @@ def add_subcommands(sub) -> None:
     s.add_argument("--out", default="out/simulate", metavar="DIR", help="output folder")
     s.add_argument("--force", action="store_true", help="replace --out if it already holds files")
     s.set_defaults(func=cmd_simulate)
+
+
+def _add_validate(sub) -> None:
     v = sub.add_parser(
         "validate",
         help="rate the model against every published calibration/validation target",
@@ -206,6 +215,9 @@ def add_subcommands(sub) -> None:
     v.add_argument("--out", default="out/validate", metavar="DIR", help="output folder")
     v.add_argument("--force", action="store_true", help="replace --out if it already holds files")
     v.set_defaults(func=cmd_validate)
+
+
+def _add_render(sub) -> None:
     from mjx_rider import render  # NumPy only at import: MuJoCo and GL load when it renders
 
     r = sub.add_parser(

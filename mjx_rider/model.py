@@ -96,9 +96,9 @@ def _passive_file(xml: Path) -> Path:
     return own if own.exists() else models_dir() / "passive_data" / "calibrated.json"
 
 
-@functools.lru_cache(maxsize=8)
-def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderModel:
-    """Load ``models/<name>.xml`` (with ``<name>_meta.json``) or an explicit MJCF path."""
+def _model_files(name_or_path: str) -> tuple[Path, Path]:
+    """The MJCF file of ``name_or_path`` and its ``_meta.json``; ``InputError`` if either is
+    missing."""
     p = Path(name_or_path)
     if p.suffix != ".xml":
         p = models_dir() / f"{name_or_path}.xml"
@@ -108,27 +108,18 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
     meta_path = p.with_name(p.stem + "_meta.json")
     if not meta_path.exists():
         raise InputError(f"{p.name}: missing its muscle table {meta_path.name}")
-    meta = json.loads(meta_path.read_text())
-    mj = mujoco.MjModel.from_xml_path(str(p))
-    if timestep is not None:
-        if not (0 < timestep <= 0.005):
-            raise InputError(f"timestep {timestep!r} s: must be in (0, 0.005]")
-        mj.opt.timestep = timestep
-    mus = meta["muscles"]
-    names = tuple(m["name"] for m in mus)
+    return p, meta_path
+
+
+def _check_muscles(mj: mujoco.MjModel, names: tuple, p: Path, meta_path: Path) -> None:
+    """Actuator and tendon ``i`` of the MJCF are muscle ``i`` of the meta file."""
     for i, n in enumerate(names):
         if mj.actuator(i).name != n or mj.tendon(i).name != n:
             raise InputError(f"{p.name}: actuator/tendon {i} is not muscle {n} of {meta_path.name}")
 
-    qadr = {mj.joint(j).name: int(mj.jnt_qposadr[j]) for j in range(mj.njnt)}
-    vadr = {mj.joint(j).name: int(mj.jnt_dofadr[j]) for j in range(mj.njnt)}
 
-    d = mujoco.MjData(mj)
-    mujoco.mj_forward(mj, d)
-    arms = _moment_arms(mj, d)
-    group = np.array([GROUPS.index(m["group"]) for m in mus])
-    channel = np.full(len(mus), -1)
-    neck_dofs = tuple(meta.get("neck_dofs", ()))
+def _check_neck_dofs(neck_dofs: tuple, vadr: dict, p: Path, meta_path: Path) -> None:
+    """The meta file's neck dofs are joints of the MJCF (and NECK_DOFS for a packaged model)."""
     if not neck_dofs or any(j not in vadr for j in neck_dofs):
         raise InputError(
             f"{meta_path.name}: 'neck_dofs' {list(neck_dofs)} must name joints of "
@@ -139,6 +130,11 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
             f"{meta_path.name}: neck dofs {list(neck_dofs)} are not model.NECK_DOFS "
             f"{list(NECK_DOFS)}; regenerate with models/build_rider.py"
         )
+
+
+def _channels(mus: list, arms: np.ndarray, vadr: dict, neck_dofs: tuple) -> np.ndarray:
+    """The PID channel (index into CHANNELS) that drives each muscle."""
+    channel = np.full(len(mus), -1)
     yaw_arm = sum(arms[:, vadr[j]] for j in neck_dofs if j.endswith("_yaw"))
     for i, m in enumerate(mus):
         g = m["group"]
@@ -151,6 +147,33 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
             # yaw muscles by the sign of their moment: shortening turns the head towards
             # -d(length)/d(yaw); positive yaw = to the left (paper's convention)
             channel[i] = CHANNELS.index("yaw_left" if yaw_arm[i] < 0 else "yaw_right")
+    return channel
+
+
+@functools.lru_cache(maxsize=8)
+def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderModel:
+    """Load ``models/<name>.xml`` (with ``<name>_meta.json``) or an explicit MJCF path."""
+    p, meta_path = _model_files(name_or_path)
+    meta = json.loads(meta_path.read_text())
+    mj = mujoco.MjModel.from_xml_path(str(p))
+    if timestep is not None:
+        if not (0 < timestep <= 0.005):
+            raise InputError(f"timestep {timestep!r} s: must be in (0, 0.005]")
+        mj.opt.timestep = timestep
+    mus = meta["muscles"]
+    names = tuple(m["name"] for m in mus)
+    _check_muscles(mj, names, p, meta_path)
+
+    qadr = {mj.joint(j).name: int(mj.jnt_qposadr[j]) for j in range(mj.njnt)}
+    vadr = {mj.joint(j).name: int(mj.jnt_dofadr[j]) for j in range(mj.njnt)}
+
+    d = mujoco.MjData(mj)
+    mujoco.mj_forward(mj, d)
+    arms = _moment_arms(mj, d)
+    group = np.array([GROUPS.index(m["group"]) for m in mus])
+    neck_dofs = tuple(meta.get("neck_dofs", ()))
+    _check_neck_dofs(neck_dofs, vadr, p, meta_path)
+    channel = _channels(mus, arms, vadr, neck_dofs)
 
     M = np.zeros((mj.nv, mj.nv))
     mujoco.mj_fullM(mj, d, M)

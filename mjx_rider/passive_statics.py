@@ -27,9 +27,7 @@ import mujoco
 import numpy as np
 from scipy.optimize import root
 
-from mjx_rider import muscle
-from mjx_rider import orientation as ori
-from mjx_rider import passive as pv
+from mjx_rider import muscle, orientation, passive
 
 HILL = muscle.HillConstants(fpmax=0.25)  # rollout.Settings.hill (lead engineer's default)
 
@@ -78,16 +76,16 @@ class Neck:
         )
 
 
-_jit_torque = jax.jit(pv.passive_torque)
-_jit_stiff = jax.jit(pv.stiffness)
+_jit_torque = jax.jit(passive.passive_torque)
+_jit_stiff = jax.jit(passive.stiffness)
 
 
-def _to_np(p: pv.PassiveParams):
+def _to_np(p: passive.PassiveParams):
     return jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float64), p)
 
 
 def generalized_passive(
-    neck: Neck, q, p: pv.PassiveParams | None, hill=HILL, pe_scale=1.0, d=None, gravity=False
+    neck: Neck, q, p: passive.PassiveParams | None, hill=HILL, pe_scale=1.0, d=None, gravity=False
 ):
     """Passive generalised force on the neck dofs at neck angles ``q`` (torso, vehicle at 0).
 
@@ -156,7 +154,7 @@ def pure_moment_path(
 
             q, ok = _solve(f, q)
             _, _, R = generalized_passive(neck, q, p, hill, pe_scale, d)
-            ang = np.rad2deg(np.asarray(ori.head_orientation(jnp.asarray(R))))
+            ang = np.rad2deg(np.asarray(orientation.head_orientation(jnp.asarray(R))))
             out.append({"M": float(M), "q": q.copy(), "angles": ang, "converged": ok})
         return out
     finally:

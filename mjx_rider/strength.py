@@ -22,7 +22,7 @@ transpose of the head Jacobian of the load (``mj_jac``), ``C`` the map from the 
 moment about the reference point and ``tau0`` optional passive/gravity terms (off by default: the
 volunteers' load cell is tared, so the measured moment is the voluntary one).
 
-Load cases (``load=``):
+Load cases (``LoadOptions.load``):
 
 * ``"moment"``: a pure couple on the head (3 unknowns). The moment is the same about every point,
   and every joint must carry the same moment: the closest the lumped model comes to the
@@ -51,7 +51,9 @@ part of the JAX rollout.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import mujoco
 import numpy as np
@@ -115,6 +117,28 @@ class Solution:
     generalized_load: np.ndarray  # (ndof,) B w
     muscle_force: np.ndarray  # (nmus,) tension (N) = a * Fmax (+ passive if included)
     status: str
+
+
+@dataclass(frozen=True)
+class LoadOptions:
+    """The load case of :func:`max_moment` / :func:`strength_table`.
+
+    Attributes:
+      load: ``"moment"``, ``"force"`` or ``"wrench"`` (the module docstring).
+      point: name in ``Geometry.points`` where a force acts.
+      scales: strength scales (see :func:`muscle_scales`).
+      balance: names of the dofs held in equilibrium (default: all of ``Geometry.dofs``); e.g.
+        only the lower joint's three dofs gives the "one joint" relaxation.
+      passive: include the muscles' passive forces (parallel element at the posture).
+      gravity: include gravity at the posture.
+    """
+
+    load: str = "moment"
+    point: str = "head_com"
+    scales: Any = None
+    balance: Sequence[str] | None = None
+    passive: bool = False
+    gravity: bool = False
 
 
 def neck_dofs(m: mujoco.MjModel, top: str = "head", bottom: str = "torso") -> list[int]:
@@ -253,13 +277,8 @@ def load_basis(geo: Geometry, load: str, ref_point, point: str = "head_com", axi
 def max_moment(
     geo: Geometry,
     direction: str,
-    load: str = "moment",
+    options: LoadOptions = LoadOptions(),
     ref_point=None,
-    point: str = "head_com",
-    scales=None,
-    balance=None,
-    passive: bool = False,
-    gravity: bool = False,
     cap=None,
 ) -> Solution:
     """Maximum isometric moment in one direction (LP; see the module docstring).
@@ -267,16 +286,12 @@ def max_moment(
     Args:
       geo: :func:`geometry` at the posture.
       direction: one of :data:`DIRECTIONS`.
-      load: ``"moment"``, ``"force"`` or ``"wrench"``.
+      options: the load case (:class:`LoadOptions`).
       ref_point: world point the moment is reported about (needed for force/wrench).
-      point: name in ``geo.points`` where a force acts.
-      scales: strength scales (see :func:`muscle_scales`).
-      balance: names of the dofs held in equilibrium (default: all of ``geo.dofs``); e.g. only
-        the lower joint's three dofs gives the "one joint" relaxation.
-      passive: include the muscles' passive forces (parallel element at the posture).
-      gravity: include gravity at the posture.
       cap: optional (nmus,) upper bounds on activation other than 1.
     """
+    load, point, scales, balance = options.load, options.point, options.scales, options.balance
+    passive, gravity = options.passive, options.gravity
     names = [x[0] for x in DIRECTIONS]
     if direction not in names:
         raise ValueError(f"direction must be one of {names}")
@@ -336,17 +351,14 @@ def max_moment(
 def strength_table(
     m: mujoco.MjModel,
     meta: dict,
-    load: str = "moment",
+    options: LoadOptions = LoadOptions(),
     ref: str | np.ndarray = "c7_t1",
-    point: str = "head_com",
-    scales=None,
-    balance=None,
     qpos=None,
-    passive: bool = False,
-    gravity: bool = False,
     hill: muscle.HillConstants = muscle.HillConstants(fpmax=0.25),
 ) -> dict:
-    """Maximum moment per direction and per principal axis (N m), with the LP solutions.
+    """Maximum moment per direction and per principal axis (N m), with the LP solutions:
+    ``options`` the load case (:class:`LoadOptions`), reported about ``ref`` (a name of
+    :func:`reference_point` or a world point), at ``qpos`` (default ``m.qpos0``).
 
     Returns ``{"directions": {dir: M}, "principal": {axis: M}, "ratio_ext_flex": float,
     "solutions": {dir: Solution}, "settings": {...}}``; lateral bending and axial rotation in
@@ -357,13 +369,8 @@ def strength_table(
     d.qpos[:] = m.qpos0 if qpos is None else qpos
     mujoco.mj_forward(m, d)
     refp = reference_point(meta, m, d, ref)
-    sols = {
-        name: max_moment(
-            geo, name, load=load, ref_point=refp, point=point, scales=scales,
-            balance=balance, passive=passive, gravity=gravity,
-        )
-        for name, _, _ in DIRECTIONS
-    }  # fmt: skip
+    sols = {name: max_moment(geo, name, options, ref_point=refp) for name, _, _ in DIRECTIONS}
+    load, point, balance = options.load, options.point, options.balance
     dirs = {k: v.moment for k, v in sols.items()}
     principal = {k: float(np.mean([dirs[x] for x in v])) for k, v in PRINCIPAL.items()}
     return {
@@ -378,8 +385,8 @@ def strength_table(
             "ref": ref if isinstance(ref, str) else list(map(float, ref)),
             "point": point if load != "moment" else None,
             "balanced_dofs": list(geo.dofs if balance is None else balance),
-            "passive": passive,
-            "gravity": gravity,
+            "passive": options.passive,
+            "gravity": options.gravity,
         },
     }
 

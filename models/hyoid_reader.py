@@ -75,14 +75,8 @@ def _slope(fn: ET.Element) -> float:
     raise ValueError(f"{OSIM.name}: unsupported function {fn.tag}")
 
 
-def read_hyoid() -> Hyoid:
-    root = ET.parse(OSIM).getroot()
-    model = root.find("Model")
-    bodies = {b.get("name"): b for b in model.iter("Body")}
-    mass = {n: float(b.find("mass").text) for n, b in bodies.items()}
-    com_local = {n: _vec(b.find("mass_center").text) for n, b in bodies.items()}
-
-    # Couplers: dependent coordinate -> (independent coordinate, slope).
+def _couplers(model: ET.Element) -> dict:
+    """Couplers: dependent coordinate -> (independent coordinate, slope)."""
     coupler = {}
     for c in model.iter("CoordinateCouplerConstraint"):
         fn = c.find("coupled_coordinates_function")[0]
@@ -90,6 +84,11 @@ def read_hyoid() -> Hyoid:
             c.find("independent_coordinate_names").text.strip(),
             _slope(fn),
         )
+    return coupler
+
+
+def _bushings(model: ET.Element) -> dict:
+    """(parent frame, child frame) -> (stiffness, damping) per axis name."""
     bushings = {}
     for b in model.iter("BushingForce"):
         f1 = b.find("socket_frame1").text.split("/")[-1]
@@ -100,8 +99,34 @@ def read_hyoid() -> Hyoid:
             {"roll": k[0], "yaw": k[1], "pitch": k[2]},
             {"roll": d[0], "yaw": d[1], "pitch": d[2]},
         )
+    return bushings
 
-    # Joints: chain of body origins (all orientations are zero in this file; checked).
+
+def _rotations(j: ET.Element, model: ET.Element, coupler: dict):
+    """(ratio, range, driver) of a CustomJoint's rotation axes (see :class:`Level`)."""
+    ratio, rng, driver = {}, {}, None
+    for ta in j.find("SpatialTransform"):
+        if not ta.get("name").startswith("rotation"):
+            continue
+        coord = (ta.find("coordinates").text or "").strip()
+        axis, sign = _AXIS[" ".join(ta.find("axis").text.split())]
+        fn = next(e for e in ta if e.tag not in ("coordinates", "axis"))
+        s = _slope(fn)
+        if coord in coupler:
+            coord, s2 = coupler[coord]
+            s *= s2
+        ratio[axis] = s
+        for c in model.iter("Coordinate"):
+            if c.get("name") == coord:
+                lo, hi = _vec(c.find("range").text)
+                rng[axis] = tuple(sorted((sign * lo, sign * hi)))
+        driver = "lower" if coord.endswith("2") else "upper"
+    return ratio, rng, driver
+
+
+def _chain(model: ET.Element, coupler: dict, bushings: dict) -> tuple[dict, list]:
+    """Joints: the chain of body origins (OpenSim axes; all orientations are zero in this file;
+    checked) and the levels."""
     origin = {"spine": np.zeros(3)}
     levels = []
     joints = [j for j in model.iter("CustomJoint") if j.get("name") != "spine"]
@@ -128,23 +153,7 @@ def read_hyoid() -> Hyoid:
         origin[cb] = origin[pb] + pt - ct
         if j.tag != "CustomJoint":
             continue
-        ratio, rng = {}, {}
-        for ta in j.find("SpatialTransform"):
-            if not ta.get("name").startswith("rotation"):
-                continue
-            coord = (ta.find("coordinates").text or "").strip()
-            axis, sign = _AXIS[" ".join(ta.find("axis").text.split())]
-            fn = next(e for e in ta if e.tag not in ("coordinates", "axis"))
-            s = _slope(fn)
-            if coord in coupler:
-                coord, s2 = coupler[coord]
-                s *= s2
-            ratio[axis] = s
-            for c in model.iter("Coordinate"):
-                if c.get("name") == coord:
-                    lo, hi = _vec(c.find("range").text)
-                    rng[axis] = tuple(sorted((sign * lo, sign * hi)))
-            driver = "lower" if coord.endswith("2") else "upper"
+        ratio, rng, driver = _rotations(j, model, coupler)
         k, d = bushings[(pb, cb)]
         levels.append(
             Level(
@@ -159,7 +168,16 @@ def read_hyoid() -> Hyoid:
                 range=rng,
             )
         )
+    return origin, levels
 
+
+def read_hyoid() -> Hyoid:
+    root = ET.parse(OSIM).getroot()
+    model = root.find("Model")
+    bodies = {b.get("name"): b for b in model.iter("Body")}
+    mass = {n: float(b.find("mass").text) for n, b in bodies.items()}
+    com_local = {n: _vec(b.find("mass_center").text) for n, b in bodies.items()}
+    origin, levels = _chain(model, _couplers(model), _bushings(model))
     body_origin = {n: to_mj(p) for n, p in origin.items()}
     body_com = {n: to_mj(origin[n] + com_local[n]) for n in origin}
     return Hyoid(

@@ -136,7 +136,7 @@ def test_calibrated_strength_within_one_sd_of_fice(model):
     scales = dict(zip(M.GROUPS, rp.CALIBRATED_STRENGTH))
     np.testing.assert_allclose(np.asarray(rp.default_params().strength),
                                rp.CALIBRATED_STRENGTH, rtol=1e-6)  # float32 or float64
-    t = strength.strength_table(model.mj, model.meta, "moment", scales=scales)
+    t = strength.strength_table(model.mj, model.meta, strength.LoadOptions(scales=scales))
     z = strength.within_sd(t["principal"])
     assert all(abs(v) <= 1.0 for v in z.values()), z
 

@@ -12,7 +12,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from mjx_rider import orientation as ori
+from mjx_rider import orientation
 from mjx_rider.model import load
 
 DEG = np.pi / 180
@@ -34,7 +34,7 @@ def Rz(a):  # + turns x towards y
 
 
 def _angles(R, heading=0.0):
-    return np.asarray(ori.head_orientation(jnp.asarray(R), heading)) / DEG
+    return np.asarray(orientation.head_orientation(jnp.asarray(R), heading)) / DEG
 
 
 def test_neutral_is_zero():
@@ -80,7 +80,8 @@ def test_combinations_invert_the_decomposition(p, r, y):
     R = Ry(p * DEG) @ Rx(r * DEG) @ Rz(y * DEG)
     np.testing.assert_allclose(_angles(R), [p, r, y], atol=1e-9)
     # and the module's own composition is the same matrix
-    np.testing.assert_allclose(np.asarray(ori.compose(p * DEG, r * DEG, y * DEG)), R, atol=1e-12)
+    composed = orientation.compose(p * DEG, r * DEG, y * DEG)
+    np.testing.assert_allclose(np.asarray(composed), R, atol=1e-12)
 
 
 @pytest.mark.parametrize("psi", [-180, -90, -30, 0, 45, 135])
@@ -148,12 +149,12 @@ def test_matches_mujoco_head_and_frames():
 
 def test_jit_vmap_and_row_major_input():
     Rs = np.stack([Ry(p * DEG) @ Rx(5 * DEG) for p in (10, 100, 160)])
-    f = jax.jit(jax.vmap(ori.head_orientation))
+    f = jax.jit(jax.vmap(orientation.head_orientation))
     out = np.asarray(f(jnp.asarray(Rs.reshape(3, 9)), jnp.zeros(3))) / DEG
     np.testing.assert_allclose(out[:, 0], [10, 100, 160], atol=1e-9)
     np.testing.assert_allclose(out[:, 1], 5, atol=1e-9)
     # float32 works and stays continuous at 90 deg
-    out32 = np.asarray(ori.head_orientation(jnp.asarray(Ry(90 * DEG), jnp.float32)))
+    out32 = np.asarray(orientation.head_orientation(jnp.asarray(Ry(90 * DEG), jnp.float32)))
     assert out32.dtype == np.float32
     np.testing.assert_allclose(out32 / DEG, [90, 0, 0], atol=2e-4)
 
@@ -175,7 +176,7 @@ def test_gradients_finite_and_exact(p, r, y):
     x = jnp.array([p, r, y]) * DEG
 
     def f(x):
-        return ori.head_orientation(ori.compose(x[0], x[1], x[2]))
+        return orientation.head_orientation(orientation.compose(x[0], x[1], x[2]))
 
     J = np.asarray(jax.jacfwd(f)(x))
     Jr = np.asarray(jax.jacrev(f)(x))
@@ -189,7 +190,7 @@ def test_gradient_wrt_matrix_entries_matches_finite_differences():
     w = np.array([0.3, -1.1, 0.7])
 
     def g(R):
-        return jnp.dot(ori.head_orientation(R, 0.4), w)
+        return jnp.dot(orientation.head_orientation(R, 0.4), w)
 
     G = np.asarray(jax.grad(g)(jnp.asarray(R0)))
     h = 1e-6
@@ -207,4 +208,4 @@ def test_tilt_is_heading_free_angle_from_vertical():
         R = Rz(0.7) @ Ry(p * DEG) @ Rx(r * DEG)
         u = R[:, 2]
         want = np.degrees(np.arccos(np.clip(u[2], -1, 1)))
-        assert float(ori.tilt(jnp.asarray(R))) / DEG == pytest.approx(want, abs=1e-7)
+        assert float(orientation.tilt(jnp.asarray(R))) / DEG == pytest.approx(want, abs=1e-7)

@@ -16,7 +16,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from mjx_rider import passive as pv
+from mjx_rider import passive
 from mjx_rider import passive_statics as ps
 from mjx_rider.model import NECK_DOFS, load
 
@@ -33,42 +33,42 @@ def _p(n=1, **kw):
         damping=jnp.full(n, 0.3),
     )
     base.update(kw)
-    return pv.PassiveParams(**base)
+    return passive.PassiveParams(**base)
 
 
 def test_end_of_range_angle_and_neutral_slope():
     p = _p()
-    m_pos = pv.elastic_moment(jnp.array([0.8]), p)
-    m_neg = pv.elastic_moment(jnp.array([-0.6]), p)
-    assert float(m_pos[0]) == pytest.approx(pv.M_END, rel=1e-12)
-    assert float(m_neg[0]) == pytest.approx(-pv.M_END, rel=1e-12)
-    assert float(pv.stiffness(jnp.array([0.0]), p)[0]) == pytest.approx(2.0)
+    m_pos = passive.elastic_moment(jnp.array([0.8]), p)
+    m_neg = passive.elastic_moment(jnp.array([-0.6]), p)
+    assert float(m_pos[0]) == pytest.approx(passive.M_END, rel=1e-12)
+    assert float(m_neg[0]) == pytest.approx(-passive.M_END, rel=1e-12)
+    assert float(passive.stiffness(jnp.array([0.0]), p)[0]) == pytest.approx(2.0)
     # odd around neutral with the same slope on both sides, zero at zero
-    assert float(pv.elastic_moment(jnp.array([0.0]), p)[0]) == 0.0
+    assert float(passive.elastic_moment(jnp.array([0.0]), p)[0]) == 0.0
     h = 1e-7
-    sl_p = float(pv.elastic_moment(jnp.array([h]), p)[0]) / h
-    sl_n = float(pv.elastic_moment(jnp.array([-h]), p)[0]) / -h
+    sl_p = float(passive.elastic_moment(jnp.array([h]), p)[0]) / h
+    sl_n = float(passive.elastic_moment(jnp.array([-h]), p)[0]) / -h
     assert sl_p == pytest.approx(2.0, rel=1e-5) and sl_n == pytest.approx(2.0, rel=1e-5)
 
 
 def test_c1_at_the_cap_and_finite_far_beyond():
     p = _p()
-    xp, xn = (float(x[0]) for x in pv.cap_angles(p))
+    xp, xn = (float(x[0]) for x in passive.cap_angles(p))
     assert xp > 0.8 and xn > 0.6
-    m_at_cap = float(pv.elastic_moment(jnp.array([xp]), p)[0])
-    assert m_at_cap == pytest.approx(pv.M_CAP, rel=0.05)  # the cap is where M ~ m_cap
-    k = pv.stiffness
+    m_at_cap = float(passive.elastic_moment(jnp.array([xp]), p)[0])
+    assert m_at_cap == pytest.approx(passive.M_CAP, rel=0.05)  # the cap is where M ~ m_cap
+    k = passive.stiffness
     for x in (xp, -xn):
         left = float(k(jnp.array([x - 1e-6]), p)[0])
         right = float(k(jnp.array([x + 1e-6]), p)[0])
         assert right == pytest.approx(left, rel=1e-4)  # C1 at the cap
     q = jnp.array([-50.0, -5.0, 5.0, 50.0, 1e4])
     pn = _p(5)
-    m = pv.elastic_moment(q, pn)
-    g = jax.vmap(jax.grad(lambda x: pv.elastic_moment(x[None], _p())[0]))(q)
+    m = passive.elastic_moment(q, pn)
+    g = jax.vmap(jax.grad(lambda x: passive.elastic_moment(x[None], _p())[0]))(q)
     assert np.all(np.isfinite(np.asarray(m))) and np.all(np.isfinite(np.asarray(g)))
     # float32: no overflow either
-    m32 = pv.elastic_moment(q.astype(jnp.float32), jax.tree_util.tree_map(
+    m32 = passive.elastic_moment(q.astype(jnp.float32), jax.tree_util.tree_map(
         lambda a: jnp.asarray(a, jnp.float32), pn))  # fmt: skip
     assert m32.dtype == jnp.float32 and np.all(np.isfinite(np.asarray(m32)))
 
@@ -76,15 +76,16 @@ def test_c1_at_the_cap_and_finite_far_beyond():
 def test_stiffness_is_the_derivative_and_gradients_match_fd():
     p = _p(k_tone=jnp.array([1.5]), theta_tone=jnp.array([0.2]), bias=jnp.array([0.3]))
     qs = np.array([-1.5, -0.6, -0.2, -1e-3, 0.0, 1e-3, 0.3, 0.8, 1.4])
-    auto = jax.vmap(jax.grad(lambda x: pv.elastic_moment(x[None], p)[0]))(jnp.asarray(qs))
-    ana = pv.stiffness(jnp.asarray(qs), _p(9, k_tone=jnp.full(9, 1.5), theta_tone=jnp.full(9, 0.2)))
+    auto = jax.vmap(jax.grad(lambda x: passive.elastic_moment(x[None], p)[0]))(jnp.asarray(qs))
+    toned = _p(9, k_tone=jnp.full(9, 1.5), theta_tone=jnp.full(9, 0.2))
+    ana = passive.stiffness(jnp.asarray(qs), toned)
     np.testing.assert_allclose(np.asarray(auto), np.asarray(ana), rtol=1e-9)
     # gradient of the torque w.r.t. every parameter, central differences
     q, qd = jnp.array([0.7]), jnp.array([0.4])
 
     def f(theta_pos, beta_pos, k0, damping):
         pp = p._replace(theta_pos=theta_pos, beta_pos=beta_pos, k0=k0, damping=damping)
-        return pv.passive_torque(q, qd, pp)[0]
+        return passive.passive_torque(q, qd, pp)[0]
 
     args = (jnp.array([0.8]), jnp.array([5.0]), jnp.array([2.0]), jnp.array([0.3]))
     grads = jax.grad(f, argnums=(0, 1, 2, 3))(*args)
@@ -99,9 +100,9 @@ def test_stiffness_is_the_derivative_and_gradients_match_fd():
 
 def test_torque_signs_bias_and_damping():
     p = _p(bias=jnp.array([0.5]))
-    assert float(pv.passive_torque(jnp.array([0.3]), jnp.array([0.0]), p)[0]) < 0.5
-    assert float(pv.passive_torque(jnp.array([-0.3]), jnp.array([0.0]), p)[0]) > 0.5
-    t = pv.passive_torque(jnp.array([0.0]), jnp.array([2.0]), p)
+    assert float(passive.passive_torque(jnp.array([0.3]), jnp.array([0.0]), p)[0]) < 0.5
+    assert float(passive.passive_torque(jnp.array([-0.3]), jnp.array([0.0]), p)[0]) > 0.5
+    t = passive.passive_torque(jnp.array([0.0]), jnp.array([2.0]), p)
     assert float(t[0]) == pytest.approx(0.5 - 0.3 * 2.0)
 
 
@@ -109,35 +110,37 @@ def test_scaled_directions():
     dofs = ("neck_pitch", "neck_roll", "head_yaw")
     p = _p(3)
     # rom scale 1.5 on lateral: the roll curve stretches exactly along the angle
-    s = pv.scaled(p, dofs, rom_scale=[1.0, 1.0, 1.5, 1.0])
+    s = passive.scaled(p, dofs, rom_scale=[1.0, 1.0, 1.5, 1.0])
     q = jnp.array([0.0, 0.5, 0.0])
     np.testing.assert_allclose(
-        float(pv.elastic_moment(q * 1.5, s)[1]), float(pv.elastic_moment(q, p)[1]), rtol=1e-12
+        float(passive.elastic_moment(q * 1.5, s)[1]),
+        float(passive.elastic_moment(q, p)[1]),
+        rtol=1e-12,
     )
     # stiffness scale 2 on flexion doubles the stiffening part of pitch + only
-    s2 = pv.scaled(p, dofs, stiffness_scale=[2.0, 1.0, 1.0, 1.0])
-    a = float(pv.elastic_moment(jnp.array([0.8, 0, 0]), p)[0])
-    b = float(pv.elastic_moment(jnp.array([0.8, 0, 0]), s2)[0])
+    s2 = passive.scaled(p, dofs, stiffness_scale=[2.0, 1.0, 1.0, 1.0])
+    a = float(passive.elastic_moment(jnp.array([0.8, 0, 0]), p)[0])
+    b = float(passive.elastic_moment(jnp.array([0.8, 0, 0]), s2)[0])
     assert b - 2.0 * 0.8 == pytest.approx(2 * (a - 2.0 * 0.8))
-    c = float(pv.elastic_moment(jnp.array([-0.6, 0, 0]), s2)[0])
-    assert c == pytest.approx(float(pv.elastic_moment(jnp.array([-0.6, 0, 0]), p)[0]))
+    c = float(passive.elastic_moment(jnp.array([-0.6, 0, 0]), s2)[0])
+    assert c == pytest.approx(float(passive.elastic_moment(jnp.array([-0.6, 0, 0]), p)[0]))
     with pytest.raises(ValueError):
-        pv.direction_index(["neck_twist"])
+        passive.direction_index(["neck_twist"])
 
 
 def test_diverged_rule():
     p = _p(2)
-    xp, _ = pv.cap_angles(p)
+    xp, _ = passive.cap_angles(p)
     ok = jnp.array([0.5, -0.4])
-    assert not bool(pv.diverged(ok, jnp.zeros(2), p))
-    assert bool(pv.diverged(jnp.array([float(xp[0]) + 0.4, 0.0]), jnp.zeros(2), p))
-    assert bool(pv.diverged(ok, jnp.array([0.0, 200.0]), p))
-    assert bool(pv.diverged(jnp.array([jnp.nan, 0.0]), jnp.zeros(2), p))
+    assert not bool(passive.diverged(ok, jnp.zeros(2), p))
+    assert bool(passive.diverged(jnp.array([float(xp[0]) + 0.4, 0.0]), jnp.zeros(2), p))
+    assert bool(passive.diverged(ok, jnp.array([0.0, 200.0]), p))
+    assert bool(passive.diverged(jnp.array([jnp.nan, 0.0]), jnp.zeros(2), p))
     # a head at 100 deg of flexion spread over the joints inside their range is not a run-away
-    cal = pv.load_params(dofs=NECK_DOFS)
+    cal = passive.load_params(dofs=NECK_DOFS)
     i, j = NECK_DOFS.index("neck_pitch"), NECK_DOFS.index("head_pitch")
     q = jnp.zeros(6).at[i].set(np.deg2rad(65)).at[j].set(np.deg2rad(35))
-    assert not bool(pv.diverged(q, jnp.zeros(6), cal))
+    assert not bool(passive.diverged(q, jnp.zeros(6), cal))
 
 
 # --- calibrated parameters against their sources --------------------------------------------
@@ -151,23 +154,23 @@ def neck():
 
 @pytest.fixture(scope="module")
 def cal():
-    return pv.load_params(dofs=NECK_DOFS)
+    return passive.load_params(dofs=NECK_DOFS)
 
 
 def test_fit_reproduces_the_nightingale_series():
     sys.path.insert(0, str(ROOT / "models"))
-    import calibrate_passive as cp
+    from calibrate_passive_steps import M_GRID, fit_joint, read_segments, series_curves
 
     model = load()
-    series, r23 = cp.series_curves(cp.read_segments(), model.meta)
+    series, r23 = series_curves(read_segments(), model.meta)
     assert r23 == pytest.approx(0.110 / 0.165, rel=0.01)  # HYOID's C3-C2 / C4-C3 pitch shares
     for joint in ("lower", "upper"):
-        f = cp.fit_joint(series, joint)
+        f = fit_joint(series, joint)
         for dr, th_key, b_key in (("flexion", "theta_pos", "beta_pos"),
                                   ("extension", "theta_neg", "beta_neg")):  # fmt: skip
             th = np.deg2rad(series[(joint, dr)][0])
-            m = pv.side_moment(jnp.asarray(th), f["k0"], f[th_key], f[b_key])
-            err = np.abs(np.asarray(m) - cp.M_GRID)
+            m = passive.side_moment(jnp.asarray(th), f["k0"], f[th_key], f[b_key])
+            err = np.abs(np.asarray(m) - M_GRID)
             assert err.max() < 0.25, (joint, dr, err)
 
 

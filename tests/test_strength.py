@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from _helpers import isometric_moments
 
-from mjx_rider import strength as S
+from mjx_rider import strength
 from mjx_rider.model import load
 
 
@@ -21,7 +21,7 @@ def model():
 
 @pytest.fixture(scope="module")
 def geo(model):
-    return S.geometry(model.mj, model.meta)
+    return strength.geometry(model.mj, model.meta)
 
 
 def _residual(model, geo, sol, load, ref, point="head_com"):
@@ -54,7 +54,7 @@ def _residual(model, geo, sol, load, ref, point="head_com"):
 
 
 def _axis(direction):
-    _, ax, sg = next(x for x in S.DIRECTIONS if x[0] == direction)
+    _, ax, sg = next(x for x in strength.DIRECTIONS if x[0] == direction)
     e = np.zeros(3)
     e[ax] = sg
     return e
@@ -68,9 +68,9 @@ def _force_vector(geo, load, ref, point, sol):
     return sol.load[:3]
 
 
-@pytest.mark.parametrize("direction", [x[0] for x in S.DIRECTIONS])
+@pytest.mark.parametrize("direction", [x[0] for x in strength.DIRECTIONS])
 def test_moment_solution_in_equilibrium_in_native_mujoco(model, geo, direction):
-    sol = S.max_moment(geo, direction, load="moment")
+    sol = strength.max_moment(geo, direction, strength.LoadOptions(load="moment"))
     assert sol.status == "optimal" and sol.moment > 1.0
     assert np.all(sol.activation >= -1e-9) and np.all(sol.activation <= 1 + 1e-9)
     res, m_ref = _residual(model, geo, sol, "moment", np.zeros(3))
@@ -87,8 +87,9 @@ def test_moment_solution_in_equilibrium_in_native_mujoco(model, geo, direction):
 def test_force_solution_in_equilibrium_in_native_mujoco(model, geo, direction, ref):
     d = mujoco.MjData(model.mj)
     mujoco.mj_forward(model.mj, d)
-    refp = S.reference_point(model.meta, model.mj, d, ref)
-    sol = S.max_moment(geo, direction, load="force", ref_point=refp, point="head_com")
+    refp = strength.reference_point(model.meta, model.mj, d, ref)
+    force = strength.LoadOptions(load="force", point="head_com")
+    sol = strength.max_moment(geo, direction, force, ref_point=refp)
     res, m_ref = _residual(model, geo, sol, "force", refp)
     assert np.abs(res).max() < 1e-7 * max(sol.moment, 1.0), res
     assert -(_axis(direction) @ m_ref) == pytest.approx(sol.moment, rel=1e-9)
@@ -97,9 +98,9 @@ def test_force_solution_in_equilibrium_in_native_mujoco(model, geo, direction, r
 def test_reference_points_are_hyoid_joint_centres(model):
     d = mujoco.MjData(model.mj)
     mujoco.mj_forward(model.mj, d)
-    c7t1 = S.reference_point(model.meta, model.mj, d, "c7_t1")
+    c7t1 = strength.reference_point(model.meta, model.mj, d, "c7_t1")
     np.testing.assert_allclose(c7t1, d.site_xpos[model.mj.site("t1").id], atol=1e-9)
-    oc = S.reference_point(model.meta, model.mj, d, "occipital_condyles")
+    oc = strength.reference_point(model.meta, model.mj, d, "occipital_condyles")
     # the condyles sit above C7-T1 and below the head's centre of mass
     assert c7t1[2] < oc[2] < d.xipos[model.head_body][2]
 
@@ -108,30 +109,30 @@ def test_all_joint_at_most_one_joint(model, geo):
     """Dropping equilibrium rows can only raise the maximum; the helper's sum bounds both."""
     lower = [k for k in geo.dofs if k.startswith("neck_")]
     helper = isometric_moments(model)
-    for name, _, _ in S.DIRECTIONS:
-        full = S.max_moment(geo, name).moment
-        one = S.max_moment(geo, name, balance=lower).moment
+    for name, _, _ in strength.DIRECTIONS:
+        full = strength.max_moment(geo, name).moment
+        one = strength.max_moment(geo, name, strength.LoadOptions(balance=lower)).moment
         assert full <= one + 1e-9
         assert one <= helper[name] + 1e-9
     # and the difference is not cosmetic for axial rotation (the upper joint limits it)
     assert (
-        S.max_moment(geo, "axial_left").moment
-        < 0.6 * S.max_moment(geo, "axial_left", balance=lower).moment
+        strength.max_moment(geo, "axial_left").moment
+        < 0.6 * strength.max_moment(geo, "axial_left", strength.LoadOptions(balance=lower)).moment
     )
 
 
 def test_left_right_symmetry_and_linearity(model, geo):
-    t = S.strength_table(model.mj, model.meta)
+    t = strength.strength_table(model.mj, model.meta)
     dd = t["directions"]
     assert dd["lateral_left"] == pytest.approx(dd["lateral_right"], rel=0.02)
     assert dd["axial_left"] == pytest.approx(dd["axial_right"], rel=0.03)
     # with no passive terms the LP is homogeneous: scaling every muscle scales the moment
-    t2 = S.strength_table(model.mj, model.meta, scales=0.5)
+    t2 = strength.strength_table(model.mj, model.meta, strength.LoadOptions(scales=0.5))
     for k in dd:
         assert t2["directions"][k] == pytest.approx(0.5 * dd[k], rel=1e-6)
     # a group scale of 0 removes the group: without the pure flexors nothing flexes the upper
     # joint (SCM and the scalenes cross it behind its axis or not at all)
-    t0 = S.strength_table(model.mj, model.meta, scales={"flexor": 0.0})
+    t0 = strength.strength_table(model.mj, model.meta, strength.LoadOptions(scales={"flexor": 0.0}))
     assert t0["directions"]["flexion"] == pytest.approx(0.0, abs=1e-9)
     assert t0["directions"]["extension"] <= dd["extension"] + 1e-9
 
@@ -191,22 +192,24 @@ def test_hand_solved_chain():
     1/3. Equilibrium at the lower joint only gives 5 N m. Extension: the posterior P (4 cm,
     300 N) alone crosses both joints: 12 N m."""
     m, meta = _chain()
-    geo = S.geometry(m, meta, points={"head_com": np.array([0.0, 0.0, 0.2])})
+    geo = strength.geometry(m, meta, points={"head_com": np.array([0.0, 0.0, 0.2])})
     np.testing.assert_allclose(geo.fmax, [100, 100, 100, 300])
     np.testing.assert_allclose(geo.arms[:, 0], [-0.02, -0.03, 0.0, 0.04], atol=1e-12)
     np.testing.assert_allclose(geo.arms[:, 1], [-0.02, 0.0, -0.01, 0.04], atol=1e-12)
-    sol = S.max_moment(geo, "flexion")
+    sol = strength.max_moment(geo, "flexion")
     assert sol.moment == pytest.approx(3.0, abs=1e-9)
     np.testing.assert_allclose(sol.activation, [1.0, 1 / 3, 1.0, 0.0], atol=1e-9)
-    assert S.max_moment(geo, "flexion", balance=["neck_pitch"]).moment == pytest.approx(5.0)
-    assert S.max_moment(geo, "extension").moment == pytest.approx(12.0)
+    lower_only = strength.LoadOptions(balance=["neck_pitch"])
+    assert strength.max_moment(geo, "flexion", lower_only).moment == pytest.approx(5.0)
+    assert strength.max_moment(geo, "extension").moment == pytest.approx(12.0)
     # a force at the head's centre (lever 0.2 m about the base, 0.1 m about the upper joint):
     # joint moments 0.2 F (lower) and 0.1 F (upper) -> F <= min(5/0.2, 3/0.1) = 25 N: 5 N m
     # about the base pivot, 2.5 N m about the upper one for the same force
     base = np.zeros(3)
-    f = S.max_moment(geo, "flexion", load="force", ref_point=base)
+    force = strength.LoadOptions(load="force")
+    f = strength.max_moment(geo, "flexion", force, ref_point=base)
     assert f.moment == pytest.approx(5.0, abs=1e-9)
-    up = S.max_moment(geo, "flexion", load="force", ref_point=np.array([0, 0, 0.1]))
+    up = strength.max_moment(geo, "flexion", force, ref_point=np.array([0, 0, 0.1]))
     assert up.moment == pytest.approx(2.5, abs=1e-9)
 
 
@@ -241,7 +244,7 @@ def test_random_two_joint_problems_against_vertex_enumeration(seed):
     n = 9
     arms = rng.normal(0.0, 0.02, size=(n, 2))
     fmax = rng.uniform(20, 200, n)
-    geo = S.Geometry(
+    geo = strength.Geometry(
         dofs=("neck_pitch", "head_pitch"),
         dof_idx=np.array([0, 1]),
         arms=arms,
@@ -254,14 +257,14 @@ def test_random_two_joint_problems_against_vertex_enumeration(seed):
         names=tuple(f"m{i}" for i in range(n)),
         groups=np.array(["flexor"] * n),
     )
-    sol = S.max_moment(geo, "flexion")
+    sol = strength.max_moment(geo, "flexion")
     g = -(arms * fmax[:, None])  # generalised force per muscle at full activation
     assert sol.moment == pytest.approx(_brute_force(g[:, 0], g[:, 1]), rel=1e-9, abs=1e-12)
 
 
 def test_format_table(model):
-    t = S.strength_table(model.mj, model.meta)
-    md = S.format_table({"model": t})
+    t = strength.strength_table(model.mj, model.meta)
+    md = strength.format_table({"model": t})
     assert "| flexion |" in md and "30 +- 6" in md and "extension / flexion" in md
-    z = S.within_sd(t["principal"])
-    assert set(z) == set(S.FICE_2014)
+    z = strength.within_sd(t["principal"])
+    assert set(z) == set(strength.FICE_2014)

@@ -38,14 +38,16 @@ def measure(xml: Path) -> dict:
     import numpy as np
 
     from mjx_rider import model as M
-    from mjx_rider import params, rollout, scenarios
+    from mjx_rider import params as rp
+    from mjx_rider import rollout
+    from mjx_rider import scenarios as sc
 
     t0 = time.perf_counter()
     model = M.load(str(xml))
     mx = rollout.put_model(model)
-    drive = scenarios.get("sled", model.dt).drive()
+    drive = sc.get("sled", model.dt).drive()
     drive = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), drive)
-    p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), params.default_params())
+    p = jax.tree_util.tree_map(lambda x: jnp.asarray(x, jnp.float32), rp.default_params())
     roll = rollout.make_rollout(model)
     t_setup = time.perf_counter() - t0
     times = {}

@@ -28,6 +28,7 @@ import os
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import NamedTuple
 
 from mjx_rider import params as rp
 from mjx_rider.model import RiderModel
@@ -60,37 +61,55 @@ class Config:
     params_source: str = "default_params()"  # what the "default" rows ran with (the header)
 
 
-def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = Config(),
-        log=print, force: bool = False) -> dict:
-    """Run every case, write the table and figures into ``out`` (atomically); return the
-    summary (counts, file names, the rows)."""
+class _Statics(NamedTuple):
+    strength: dict
+    rom: dict
+    yaw: dict
+
+
+class _Dynamics(NamedTuple):
+    nbdl_dir: Path | None
+    runs: list  # the NBDL runs found
+    impact: list  # scenarios of the impact batch: the NBDL runs, then the T1 pulses
+    impacts: dict  # parameter-set label -> results of the impact batch
+    paper: dict  # parameter-set label -> results of the paper's scenarios
+    per_run: dict  # (NBDL run, label) -> its metrics
+    stab: dict  # (batch, label) -> statuses
+
+
+def _f64(p):
+    """Parameter sets made before x64 was on hold float32 leaves."""
     import jax
     import jax.numpy as jnp
     import numpy as np
 
-    jax.config.update("jax_enable_x64", True)
+    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x, np.float64)), p)
 
-    def f64(p):  # parameter sets made before x64 was on hold float32 leaves
-        return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x, np.float64)), p)
 
-    params = f64(params)
-    from mjx_rider.provenance import environment_info, staged_dir
-    from mjx_rider.validation import cases, dynamics, report, statics
-    from mjx_rider.validation import targets as T
-
-    t_start = time.perf_counter()
-    timings, details = {}, {}
-    sets = {"default": params, "passive": f64(rp.passive_params())._replace(
+def _parameter_sets(params: rp.RiderParams) -> dict:
+    """``default``: ``params``; ``passive``: no controller, no activation, the same plant."""
+    return {"default": params, "passive": _f64(rp.passive_params())._replace(
         strength=params.strength, passive_stiffness=params.passive_stiffness,
         passive_rom=params.passive_rom, passive_k0=params.passive_k0,
         passive_tone=params.passive_tone, passive_damping=params.passive_damping)}
 
+
+def _timer(timings: dict, log):
+    """``timed(name, fn, *a)``: ``fn(*a)``, its wall time into ``timings[name]`` and the log."""
     def timed(name, fn, *a):
         t0 = time.perf_counter()
         r = fn(*a)
         timings[name] = round(time.perf_counter() - t0, 2)
         log(f"validate: {name} ({timings[name]:.1f} s)")
         return r
+
+    return timed
+
+
+def _statics(model: RiderModel, params, config: Config, timed, details: dict):
+    """Strength, passive ROM and the passive yaw response: (results, their rows)."""
+    from mjx_rider.validation import cases, statics
+    from mjx_rider.validation import targets as T
 
     strength = timed("strength", statics.strength_cases, model, params)
     rom = timed("passive ROM", statics.rom_cases, model, params, T.ROM_MOMENT,
@@ -100,6 +119,14 @@ def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = C
     details.update(strength=strength, rom={k: v for k, v in rom.items() if k != "paths"},
                    yaw_response={k: yaw[k] for k in ("peak_hz", "peak_db", "mode_hz",
                                                      "mode_zeta", "undershoot_ratio")})
+    return _Statics(strength, rom, yaw), rows
+
+
+def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dict,
+              log) -> _Dynamics:
+    """The impact batch (NBDL runs + T1 pulses) and the paper's scenarios, for every parameter
+    set; the NBDL metrics and the statuses."""
+    from mjx_rider.validation import dynamics
 
     nbdl_dir = config.nbdl or default_nbdl_dir()
     runs = dynamics.nbdl_runs(nbdl_dir, model.dt, 1 if config.quick else None) if nbdl_dir else []
@@ -118,27 +145,43 @@ def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = C
         for r, meas in zip(rs, runs):
             m = dynamics.nbdl_metrics(r, meas)
             per_run[(meas.name, label)] = {"severity": meas.severity, **m}
-    for label in sets:
-        rows += cases.nbdl_rows({k: v for k, v in per_run.items() if k[1] == label}, label)
-    if not config.quick:
-        for label in sets:
-            rows += cases.paper_rows(paper[label], label)
     n = len(runs)
     stab = {}
     for label in sets:
         stab[("NBDL runs", label)] = [r.status for r in impacts[label][:n]]
         stab[("T1 half-sine pulses", label)] = [r.status for r in impacts[label][n:]]
         stab[("paper scenarios", label)] = [r.status for r in paper[label]]
-    rows += cases.stability_rows(stab)
+    return _Dynamics(nbdl_dir, runs, impact, impacts, paper, per_run, stab)
+
+
+def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> list:
+    """The NBDL, paper-scenario (not in a quick run) and stability rows; their details."""
+    from mjx_rider.validation import cases
+
+    rows = []
+    for label in sets:
+        rows += cases.nbdl_rows({k: v for k, v in d.per_run.items() if k[1] == label}, label)
+    if not config.quick:
+        for label in sets:
+            rows += cases.paper_rows(d.paper[label], label)
+    rows += cases.stability_rows(d.stab)
+    n = len(d.runs)
     details["nbdl"] = {f"{k[0]} {k[1]}": {kk: vv for kk, vv in v.items()
                                          if kk not in ("t", "model_pitch", "measured_pitch")}
-                       for k, v in per_run.items()}
-    details["statuses"] = {f"{k[0]} {k[1]}": [int(s) for s in v] for k, v in stab.items()}
-    details["pulse_scenarios"] = [s.name for s in impact[n:]]
+                       for k, v in d.per_run.items()}
+    details["statuses"] = {f"{k[0]} {k[1]}": [int(s) for s in v] for k, v in d.stab.items()}
+    details["pulse_scenarios"] = [s.name for s in d.impact[n:]]
+    return rows
+
+
+def _header(model: RiderModel, params, config: Config, d: _Dynamics, timings: dict):
+    """(the JSON's meta, the Markdown's first lines)."""
+    from mjx_rider.provenance import environment_info
+
     env = environment_info()
     meta = {"date_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             "model": str(model.path.name), "quick": config.quick,
-            "nbdl_dir": str(nbdl_dir) if nbdl_dir else None, "params": rp.to_dict(params),
+            "nbdl_dir": str(d.nbdl_dir) if d.nbdl_dir else None, "params": rp.to_dict(params),
             "params_source": config.params_source,
             "timings_s": timings, "environment": env}
     head = (f"# mjx-rider validate ({meta['date_utc']}, {env['hostname']}, "
@@ -146,18 +189,49 @@ def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = C
             f"{', quick' if config.quick else ''})\n\nParameters: rows marked `default` ran with "
             f"{config.params_source}; `passive`: no controller and no activation, the same "
             "plant (strength and passive-neck scales).")
+    return meta, head
+
+
+def _write(tmp: Path, s: _Statics, d: _Dynamics, rows: list, head: str) -> list[str]:
+    """The figures and ``validation.md`` into ``tmp``; the figures' names."""
+    from mjx_rider.validation import report
+
+    n = len(d.runs)
+    files = report.plot_statics(tmp, s.strength, s.rom, s.yaw)
+    if d.per_run:
+        files += report.plot_nbdl(tmp, d.per_run)
+    files += report.plot_runs(tmp, {k: v[n:] for k, v in d.impacts.items()}, "pulses.png",
+                              "T1 half-sine pulses")
+    files += report.plot_runs(tmp, d.paper, "paper_scenarios.png", "the paper's scenarios")
+    text = report.markdown(rows, head)
+    if d.per_run:
+        text += "\n\n## NBDL runs\n\n" + report.nbdl_markdown(d.per_run)
+    text += "\n\nFigures: " + ", ".join(files) + "\n"
+    (tmp / "validation.md").write_text(text)
+    return files
+
+
+def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = Config(),
+        log=print, force: bool = False) -> dict:
+    """Run every case, write the table and figures into ``out`` (atomically); return the
+    summary (counts, file names, the rows)."""
+    import jax
+
+    jax.config.update("jax_enable_x64", True)
+    params = _f64(params)
+    from mjx_rider.provenance import staged_dir
+    from mjx_rider.validation import report
+
+    t_start = time.perf_counter()
+    timings, details = {}, {}
+    sets = _parameter_sets(params)
+    timed = _timer(timings, log)
+    s, rows = _statics(model, params, config, timed, details)
+    d = _dynamics(model, config, sets, timed, timings, log)
+    rows += _dynamics_rows(d, sets, config, details)
+    meta, head = _header(model, params, config, d, timings)
     with staged_dir(out, force) as tmp:
-        files = report.plot_statics(tmp, strength, rom, yaw)
-        if per_run:
-            files += report.plot_nbdl(tmp, per_run)
-        files += report.plot_runs(tmp, {k: v[n:] for k, v in impacts.items()}, "pulses.png",
-                                  "T1 half-sine pulses")
-        files += report.plot_runs(tmp, paper, "paper_scenarios.png", "the paper's scenarios")
-        text = report.markdown(rows, head)
-        if per_run:
-            text += "\n\n## NBDL runs\n\n" + report.nbdl_markdown(per_run)
-        text += "\n\nFigures: " + ", ".join(files) + "\n"
-        (tmp / "validation.md").write_text(text)
+        files = _write(tmp, s, d, rows, head)
         meta["timings_s"]["total"] = round(time.perf_counter() - t_start, 1)
         report.write_json(tmp / "validation.json", rows, details, meta)
     rated = [r for r in rows if r.passed is not None]

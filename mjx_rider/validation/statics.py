@@ -35,10 +35,11 @@ def strength_cases(model: RiderModel, p: RiderParams) -> dict:
     (Fice et al.'s load point and reference could not be read: shown beside, not rated)."""
     scales = dict(zip(GROUPS, np.asarray(p.strength, float).tolist()))
     meta = model.meta
-    out = {"moment": strength.strength_table(model.mj, meta, "moment", scales=scales)}
+    moment = strength.LoadOptions("moment", scales=scales)
+    force = strength.LoadOptions("force", scales=scales)
+    out = {"moment": strength.strength_table(model.mj, meta, moment)}
     for ref in ("c7_t1", "occipital_condyles"):
-        out[f"force_{ref}"] = strength.strength_table(model.mj, meta, "force", ref=ref,
-                                                      scales=scales)
+        out[f"force_{ref}"] = strength.strength_table(model.mj, meta, force, ref=ref)
     return {k: {"principal": v["principal"], "directions": v["directions"],
                 "ratio_ext_flex": v["ratio_ext_flex"]} for k, v in out.items()}
 
