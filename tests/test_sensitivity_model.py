@@ -36,7 +36,7 @@ NEGLIGIBLE = 1e-8  # |elasticity| below this: compared in absolute terms
 OUTPUTS = ("peak_pitch_deg", "rms_tilt_deg", "peak_activation.extensor",
            "steady_activation.extensor", "settling_time_smooth_s")
 FREE = (Free("extensor.kp", 0.1, 50.0, log=True), Free("flexor.kd", 0.0, 5.0),
-        Free("strength", 0.5, 2.0, log=True))
+        Free("strength.extensor", 0.5, 2.0, log=True))  # per group since issue 9
 
 
 @pytest.fixture(scope="module")
@@ -56,7 +56,7 @@ def test_local_elasticities_match_central_differences_in_float64(model):
     res = rep.result
     assert res.dy_dp.dtype == np.float64 and np.all(res.status == 0)
     assert res.outputs == tuple(f"braking_0.4g:{o}" for o in OUTPUTS)
-    np.testing.assert_allclose(res.at, [0.87, 0.16, 1.0])
+    np.testing.assert_allclose(res.at, [0.87, 0.16, rp.CALIBRATED_STRENGTH[1]])
     el_fd = res.dy_dp_fd * res.at[None, :] / res.y[:, None]
     assert np.all(np.isfinite(res.elasticity)) and not any(any(f) for f in res.flags)
     big = np.abs(el_fd) >= NEGLIGIBLE
@@ -66,7 +66,7 @@ def test_local_elasticities_match_central_differences_in_float64(model):
     assert np.sum(big) >= 13  # nearly every entry is a real sensitivity, checked relatively
     # a stronger neck lowers the peak flexion; the elasticities are in the table
     row = next(r for r in rep.rows if r["output"].endswith("peak_pitch_deg")
-               and r["parameter"] == "strength")
+               and r["parameter"] == "strength.extensor")
     assert row["elasticity"] < 0 and row["fd_rel_diff"] <= RTOL
     # dy_du = dy/dp * dp/du (log entries: p (log hi - log lo))
     np.testing.assert_allclose(res.dy_du[:, 0], res.dy_dp[:, 0] * 0.87 * np.log(500.0))
