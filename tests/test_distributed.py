@@ -108,6 +108,8 @@ def _wait(procs, tmp_path: Path):
         )
 
 
+# slow: ~95 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_two_processes_match_single_process(tmp_path):
     t0 = time.perf_counter()
     _wait(_launch(tmp_path), tmp_path)

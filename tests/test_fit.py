@@ -304,6 +304,8 @@ def tiny(model, tmp_path_factory):
     )
 
 
+# slow: ~108 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_killed_cmaes_fit_resumes_to_the_same_result(model, tiny, tmp_path, monkeypatch):
     truth, trial, settings = tiny
     spec = _spec(truth)

@@ -243,6 +243,8 @@ def test_principal_axes():
     assert np.array_equal(lam, diag) and np.array_equal(q, [1.0, 0.0, 0.0, 0.0])
 
 
+# slow: ~53 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_model_derivatives_match_fd(model, dynamics):
     """d(mass matrix, bias) / d(helmet_mass, helmet_com) by forward-mode AD through the
     combination and its Jacobi rotations vs central differences (float64)."""
@@ -269,6 +271,8 @@ def test_model_derivatives_match_fd(model, dynamics):
 # ---- rollouts ----------------------------------------------------------------------------------
 
 
+# slow: ~58 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_passive_rollout_matches_rider_helmet_xml(run, hmodel, scenario, xml_helmet):
     mass, off, _ = xml_helmet
     drive = scenario.drive()
@@ -300,6 +304,8 @@ def test_helmet_mass_zero_is_the_rollout_without_helmet_code(run, model, scenari
     assert np.array_equal(got.status, want.status)
 
 
+# slow: ~63 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_batch_vmaps_over_helmets_and_heavier_flexes_more(model, run, scenario):
     """One vmapped Batch over helmet masses 0, 1, 2 kg = three single rollouts; a heavier
     helmet flexes the passive head further in a braking pulse."""

@@ -54,6 +54,8 @@ def problem():
     return loss, th0
 
 
+# slow: ~84 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_forward_mode_matches_finite_differences(problem):
     loss, th0 = problem
     f = jax.jit(loss)

@@ -48,6 +48,8 @@ def _braking(model):
     return sc.get("braking_0.4g", model.dt).truncated(1.2)
 
 
+# slow: ~178 s on the 2 CI cores, over the default suite's budget; runs under -m slow
+@pytest.mark.slow
 def test_local_elasticities_match_central_differences_in_float64(model):
     spec = ParamSpec(FREE, rp.default_params())
     inputs = S.ModelInputs((_braking(model),), OUTPUTS)
