@@ -80,7 +80,7 @@ class RiderModel:
         return (self.channel[None, :] == np.arange(len(CHANNELS))[:, None]).astype(float)
 
 
-def _moment_arms(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
+def moment_arms(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
     """(ntendon, nv) d ten_length / d qpos at the state in ``d`` (forward already run)."""
     if d.ten_J.size == m.ntendon * m.nv:
         return np.array(d.ten_J).reshape(m.ntendon, m.nv)
@@ -169,7 +169,7 @@ def load(name_or_path: str = "rider", timestep: float | None = None) -> RiderMod
 
     d = mujoco.MjData(mj)
     mujoco.mj_forward(mj, d)
-    arms = _moment_arms(mj, d)
+    arms = moment_arms(mj, d)
     group = np.array([GROUPS.index(m["group"]) for m in mus])
     neck_dofs = tuple(meta.get("neck_dofs", ()))
     _check_neck_dofs(neck_dofs, vadr, p, meta_path)

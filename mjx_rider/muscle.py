@@ -62,6 +62,13 @@ class HillConstants(NamedTuple):
     fvmax: float = 1.2  # eccentric force plateau of the force-velocity curve, in units of f0
 
 
+# The neck's Hill curves: MuJoCo's shapes with the passive element scaled down from MuJoCo's
+# fpmax=1.3 so that FP(1.3 lopt) = 0.125 f0, as Thelen's (2003) exponential curve (strain 0.6 at
+# f0) gives. The plant (``plant.PlantConstants.hill``) and the native statics (``strength``,
+# ``passive_statics``) all use this one.
+NECK_HILL = HillConstants(fpmax=0.25)
+
+
 def _clip01(x):
     """Clip to [0, 1] with gradient 1 on the closed interval (0 outside).
 

@@ -28,16 +28,9 @@ import numpy as np
 from scipy.optimize import root
 
 from mjx_rider import muscle, orientation, passive
+from mjx_rider.model import moment_arms
 
-HILL = muscle.HillConstants(fpmax=0.25)  # rollout.Settings.hill (lead engineer's default)
-
-
-def _dense(m, d):
-    if d.ten_J.size == m.ntendon * m.nv:
-        return np.array(d.ten_J).reshape(m.ntendon, m.nv)
-    out = np.zeros((m.ntendon, m.nv))
-    mujoco.mju_sparse2dense(out, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
-    return out
+HILL = muscle.NECK_HILL  # the plant's (plant.PlantConstants.hill)
 
 
 @dataclass
@@ -102,7 +95,7 @@ def generalized_passive(
     ln, _ = muscle.fibre_state(d.ten_length[:n], 0.0, neck.lopt, neck.lts, neck.pen, hill.vmax)
     fp = np.asarray(muscle.passive_force(np.asarray(ln), hill.lmax, hill.fpmax))
     fp = pe_scale * fp * neck.f0 * np.cos(neck.pen)
-    J = _dense(m, d)[:n][:, neck.vi]
+    J = moment_arms(m, d)[:n][:, neck.vi]
     tau = -(J * fp[:, None]).sum(0)
     if p is not None:
         tau = tau + np.asarray(_jit_torque(jnp.asarray(q), jnp.zeros(len(q)), p))

@@ -40,9 +40,7 @@ class PlantConstants(NamedTuple):
     restraint_stiffness: float = 2650.0  # N m/rad, pitch and roll
     restraint_damping: float = 115.0  # N m s/rad
     t1_track_hz: float = 20.0  # PD bandwidth when T1 rotation is prescribed
-    # Hill curves: MuJoCo's shapes; passive element scaled down from MuJoCo's fpmax=1.3 so that
-    # FP(1.3 lopt) = 0.125 f0 as Thelen's (2003) exponential curve (strain 0.6 at f0) gives.
-    hill: muscle.HillConstants = muscle.HillConstants(fpmax=0.25)
+    hill: muscle.HillConstants = muscle.NECK_HILL  # the neck's Hill curves (muscle.NECK_HILL)
 
 
 DEFAULTS = PlantConstants()

@@ -60,6 +60,7 @@ import numpy as np
 from scipy.optimize import linprog
 
 from mjx_rider import muscle
+from mjx_rider.model import moment_arms
 
 # (name, world axis of the moment, sign): the moment the neck muscles exert on the head.
 DIRECTIONS = (
@@ -154,14 +155,6 @@ def neck_dofs(m: mujoco.MjModel, top: str = "head", bottom: str = "torso") -> li
     return [j for j in range(m.njnt) if m.jnt_bodyid[j] in chain]
 
 
-def _dense_ten_j(m, d):
-    if d.ten_J.size == m.ntendon * m.nv:
-        return np.array(d.ten_J).reshape(m.ntendon, m.nv)
-    dense = np.zeros((m.ntendon, m.nv))
-    mujoco.mju_sparse2dense(dense, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
-    return dense
-
-
 def reference_point(meta: dict, m: mujoco.MjModel, d: mujoco.MjData, ref) -> np.ndarray:
     """World position of a named reference point (neutral posture values from the meta)."""
     if not isinstance(ref, str):
@@ -181,7 +174,7 @@ def geometry(
     m: mujoco.MjModel,
     meta: dict,
     qpos=None,
-    hill: muscle.HillConstants = muscle.HillConstants(fpmax=0.25),
+    hill: muscle.HillConstants = muscle.NECK_HILL,
     points: dict | None = None,
 ) -> Geometry:
     """Moment arms and muscle capacities at ``qpos`` (default ``qpos0``).
@@ -196,7 +189,7 @@ def geometry(
     dof_idx = np.array([m.jnt_dofadr[j] for j in jids])
     mus = meta["muscles"]
     n = len(mus)
-    arms = _dense_ten_j(m, d)[:n][:, dof_idx]
+    arms = moment_arms(m, d)[:n][:, dof_idx]
     f0 = np.array([x["f0"] for x in mus])
     lopt = np.array([x["lopt"] for x in mus])
     lts = np.array([x["lts"] for x in mus])
@@ -354,7 +347,7 @@ def strength_table(
     options: LoadOptions = LoadOptions(),
     ref: str | np.ndarray = "c7_t1",
     qpos=None,
-    hill: muscle.HillConstants = muscle.HillConstants(fpmax=0.25),
+    hill: muscle.HillConstants = muscle.NECK_HILL,
 ) -> dict:
     """Maximum moment per direction and per principal axis (N m), with the LP solutions:
     ``options`` the load case (:class:`LoadOptions`), reported about ``ref`` (a name of
