@@ -34,7 +34,9 @@ extremes; a time is scenario time, ``t_offset + Outputs.t``):
   an activation still rising at the end of the window gives ~the window length.
 * ``effort``: mean of ``sum_groups a_g^2``; ``activation_rate``: RMS (1/s) of the backward
   difference rate of the group activations (a 10 Hz swing of +-0.3 recorded every 10 ms gives
-  ~27 1/s; a smooth response a few 1/s).
+  ~27 1/s; a smooth response a few 1/s); ``activation_ripple``: RMS of the fast part of the
+  group and roller-side activations, each minus its first-order low-pass (``RIPPLE_TAU`` s),
+  summed over channels: a limit cycle shows here, a smooth rise or a held level barely does.
 * ``max_vehicle_error_m``: max distance of the vehicle from its prescribed path.
 
 Against a measurement (:class:`Reference`: measured head pitch/roll on the recorded time base,
@@ -61,6 +63,7 @@ TRACKED = ("pitch", "roll")  # the measured channels a Reference may hold
 CHANNELS = (*GROUPS, *SIDES)  # activation channels: group means, then the roller sides
 EPS_DEG = 1e-3  # smooth sqrt floor (deg): bias <= 1e-3 deg, finite gradient at 0
 T_TOL = 1e-9  # s, sample-time comparison tolerance
+RIPPLE_TAU = 0.05  # s, low-pass time constant of activation_ripple
 
 
 def window(out, t_from: float | None = 0.0, t_offset=0.0, mask=None) -> jax.Array:
@@ -141,6 +144,23 @@ def activation_rate(out, w=None) -> jax.Array:
     return jnp.sqrt(ms + 1e-12)  # finite gradient at a constant activation
 
 
+def activation_ripple(out, w=None, tau: float = RIPPLE_TAU) -> jax.Array:
+    """RMS over the window of the fast part of the activations: each group and roller-side
+    activation minus its first-order low-pass (time constant ``tau`` s, started at the first
+    sample), squared and summed over channels. A 10 Hz swing passes almost whole (its low-pass
+    keeps ~30 %), a rise over 0.2 s leaves ~``tau`` x its slope for as long as it lasts."""
+    a = jnp.concatenate([out.activation, out.activation_side], axis=-1)
+    alpha = rec_dt(out) / (tau + rec_dt(out))
+
+    def step(lp, x):
+        lp = lp + alpha * (x - lp)
+        return lp, lp
+
+    _, lp = jax.lax.scan(step, a[0], a)
+    ms = wmean(jnp.sum((a - lp) ** 2, axis=-1), _w(out, w))
+    return jnp.sqrt(ms + 1e-12)  # finite gradient at a constant activation
+
+
 def activation_excess(out, w=None, cap: float = 0.8) -> jax.Array:
     """Mean over the window of the summed squared excess of the group and roller-side
     activations over ``cap`` (C1)."""
@@ -210,6 +230,7 @@ def summary(out, w=None, *, t_offset=0.0, band: float = 2.0, steady: float = 0.5
     s["activation_settling_time_s"] = time_outside(dev, w, act_band, rec_dt(out))
     s["effort"] = effort(out, w)
     s["activation_rate"] = activation_rate(out, w)
+    s["activation_ripple"] = activation_ripple(out, w)
     s["max_vehicle_error_m"] = wmax(out.vehicle_error, w)
     return s
 

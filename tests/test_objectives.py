@@ -191,6 +191,49 @@ def test_activation_rate_of_a_swing_and_its_window():
     assert Objective({"activation_rate": 1.0}, t_from=None)(out, 0) == pytest.approx(expect)
 
 
+
+def test_activation_ripple_closed_form():
+    """The fast part of the activations, against the closed-form response of a discrete
+    first-order low-pass: a sine passes with gain |1 - H(e^jw)|, a ramp leaves slope x tau, a
+    constant nothing; only the window counts."""
+    dt, tau = 0.01, objectives.metrics.RIPPLE_TAU
+    n = 400
+    t = np.arange(n) * dt
+    alpha = dt / (tau + dt)
+    sine = np.zeros((n, len(GROUPS)))
+    sine[:, 0] = 0.5 + 0.3 * np.sin(2 * np.pi * 10 * t)  # 10 Hz limit cycle, +-0.3
+    w_late = (t >= 2.0).astype(float)  # after the low-pass has forgotten its start
+    z = np.exp(-1j * 2 * np.pi * 10 * dt)
+    h = alpha / (1 - (1 - alpha) * z)  # lp[k] = lp[k-1] + alpha (x[k] - lp[k-1])
+    expect = 0.3 * abs(1 - h) / np.sqrt(2)
+    got = float(objectives.activation_ripple(outputs(np.zeros(n), activation=sine, dt=dt), w_late))
+    assert got == pytest.approx(expect, rel=2e-2)
+    ramp = np.zeros((n, len(GROUPS)))
+    ramp[:, 1] = 0.1 + 0.5 * t  # 0.5 1/s: the low-pass lags by tau -> residual 0.5 tau
+    got = float(objectives.activation_ripple(outputs(np.zeros(n), activation=ramp, dt=dt), w_late))
+    assert got == pytest.approx(0.5 * tau, rel=1e-3)
+    assert float(objectives.activation_ripple(outputs(np.zeros(50), activation=[0.3] * 5))) < 1e-5
+    # the roller sides count too; chatter before the window does not
+    side = np.zeros((n, 2))
+    side[:, 0] = sine[:, 0]
+    got = float(objectives.activation_ripple(outputs(np.zeros(n), side=side, dt=dt), w_late))
+    assert got == pytest.approx(expect, rel=2e-2)
+    chat = sine.copy()
+    chat[:, 0] = np.where(t < 1.0, np.arange(n) % 2, 0.4)
+    got = float(objectives.activation_ripple(outputs(np.zeros(n), activation=chat, dt=dt), w_late))
+    assert got < 1e-5
+    # over 4 s, a limit cycle costs > 5x what a quick, smooth rise (0 -> 0.5 in 0.2 s) does
+    rise = np.zeros((n, len(GROUPS)))
+    rise[:, 0] = 0.5 * np.clip(t / 0.2, 0, 1)
+    w_all = np.ones(n)
+    rise_out = outputs(np.zeros(n), activation=rise, dt=dt)
+    smooth = float(objectives.activation_ripple(rise_out, w_all))
+    cyc = float(objectives.activation_ripple(outputs(np.zeros(n), activation=sine, dt=dt), w_all))
+    assert cyc > 5 * smooth
+    assert Objective({"activation_ripple": 1.0}, t_from=None)(
+        outputs(np.zeros(n), activation=sine, dt=dt), 0) == pytest.approx(cyc)
+
+
 ALL_TERMS = {k: 1.0 for k in objectives.TERMS}
 
 

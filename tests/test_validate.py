@@ -60,3 +60,43 @@ def test_nbdl_rows_and_figure(result):
     assert (result / "nbdl_head_pitch.png").exists()
     for run in doc["details"]["nbdl"].values():
         assert 0.0 <= run["iso18571"] <= 1.0 and run["peak_deg"] > 20.0
+
+
+def test_ripple_reads_rest_and_each_phase_end():
+    """The smoothness row's number on a synthetic run: a 10 Hz swing of 0.08 p-p in the last
+    0.5 s of one phase, 0.03 at rest before the event, the rest still -> 0.08 there; a swing
+    early in a phase (not its steady end) does not count."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from mjx_rider import scenarios as sc
+    from mjx_rider.model import GROUPS
+    from mjx_rider.rollout import Outputs
+    from mjx_rider.validation import cases
+    from mjx_rider.validation.dynamics import Run
+
+    dt = 0.01
+    t = np.arange(-1.0, 4.0, dt)  # scenario time; lead-in 1 s
+    scen = replace(sc.braking(0.001, 0.2), t=t,
+                   phases=((0.0, 2.0, "braking"), (2.0, 4.0, "at rest")))
+    n = len(t)
+    act = np.full((n, len(GROUPS)), 0.2)
+    side = np.full((n, 2), 0.1)
+    swing = lambda amp: amp / 2 * np.sin(2 * np.pi * 10 * t + 0.3)  # noqa: E731
+    act[(t >= -0.5) & (t < 0), 1] += swing(0.03)[(t >= -0.5) & (t < 0)]
+    act[(t >= 0.2) & (t < 1.0), 0] += swing(0.5)[(t >= 0.2) & (t < 1.0)]  # not steady: ignored
+    sel = (t >= 3.5) & (t < 4.0)
+    side[sel, 0] += swing(0.08)[sel]
+    z = np.zeros
+    out = Outputs(t=t - t[0], head=z((n, 3)), t1=z((n, 2)), neck_angles=z((n, 6)),
+                  activation=act, activation_side=side, forces=z((n, 0)), qpos=z((n, 0)),
+                  muscle_activation=z((n, 0)), vehicle_error=z(n))
+    v, where = cases.ripple(Run(scen, out, 0, -1))
+    assert v == pytest.approx(0.08, rel=0.03) and where == "at rest, roll_left"
+    still = side.copy()
+    still[sel, 0] = 0.1
+    v, where = cases.ripple(Run(scen, out._replace(activation_side=still), 0, -1))
+    assert v == pytest.approx(0.03, rel=0.05) and where == "at rest before, extensor"
+    (row,) = cases.smoothness_rows([Run(scen, out, 0, -1)], "default")
+    assert row.passed is False and row.target == "<= 0.05"

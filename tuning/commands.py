@@ -176,8 +176,8 @@ TUNE_EXAMPLES = """examples:
   mjx-rider tune --scenarios sled --duration 3 --out runs/quick     (first 3 s only)
   mjx-rider tune ... --out runs/tune1 --resume                        (continue a killed run)
 objective terms (tuning.objectives): upright_rms, upright_peak (deg), effort, settling_time (s),
-  activation_bound, activation_rate (1/s); gains are in activation per rad (kp), per rad s (ki),
-  s per rad (kd).
+  activation_bound, activation_rate (1/s), activation_ripple; gains are in activation per rad
+  (kp), per rad s (ki), s per rad (kd).
 """
 
 FIT_EXAMPLES = """examples:

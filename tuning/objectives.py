@@ -13,6 +13,8 @@ the reports use the same functions), with the smooth surrogate used on the gradi
   ``tilt > band`` as ``sigmoid((tilt - band) / T)`` (``settle_temperature`` T).
 * ``activation_rate``: ``metrics.activation_rate`` (1/s): penalises a controller that holds the
   head by a fast limit cycle of its muscles (upright_rms and effort barely see it).
+* ``activation_ripple``: ``metrics.activation_ripple``: RMS of the activations' fast part (each
+  minus its 50 ms low-pass): the limit cycle without the cost of a quick, smooth response.
 * ``activation_bound``: ``metrics.activation_excess`` over ``cap`` (default 0.8: sustained
   activation above ~80 % of maximum is not physiological for neck muscles); C1.
 * ``tracking_rms``: RMS (deg) of computed minus measured pitch/roll over the reference window,
@@ -52,6 +54,7 @@ __all__ = [
     "Reference",
     "activation_bound",
     "activation_rate",
+    "activation_ripple",
     "as_reference",
     "effort",
     "make_reference",
@@ -71,6 +74,7 @@ TERMS = (
     "settling_time",
     "activation_bound",
     "activation_rate",
+    "activation_ripple",
     "tracking_rms",
     "tracking_iso",
 )
@@ -90,6 +94,7 @@ effort = metrics.effort
 settling_time = metrics.settling_time
 activation_bound = metrics.activation_excess
 activation_rate = metrics.activation_rate
+activation_ripple = metrics.activation_ripple
 Reference = metrics.Reference
 make_reference = metrics.make_reference
 as_reference = metrics.as_reference
@@ -178,6 +183,8 @@ class Objective:
                 vals[k] = activation_bound(outputs, w, self.cap)
             elif k == "activation_rate":
                 vals[k] = activation_rate(outputs, w)
+            elif k == "activation_ripple":
+                vals[k] = activation_ripple(outputs, w)
             elif k == "tracking_rms":
                 vals[k] = tracking_rms(outputs, reference, smooth=smooth)
             elif k == "tracking_iso":

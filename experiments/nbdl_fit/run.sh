@@ -54,7 +54,7 @@ resume=()
 [ "${RESUME:-0}" = 1 ] && resume=(--resume) || resume=(--force)
 fit_args=(--trials "${trials[@]}" --holdout "${HOLDOUT[@]}" --relative-angles
           --spec "$here/spec_nbdl.json" --lead-in 0.5 --record-every 2 --seed 0 --no-progress)
-OBJ=upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2
+OBJ=${OBJ:-upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2,activation_ripple=50}
 
 {
   date -u +%FT%TZ

@@ -164,6 +164,8 @@ def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> l
     if not config.quick:
         for label in sets:
             rows += cases.paper_rows(d.paper[label], label)
+            if label != "passive":
+                rows += cases.smoothness_rows(d.paper[label], label)
     rows += cases.stability_rows(d.stab)
     n = len(d.runs)
     details["nbdl"] = {f"{k[0]} {k[1]}": {kk: vv for kk, vv in v.items()

@@ -116,6 +116,8 @@ def paper_rows(runs: dict, label: str) -> list[Row]:
             rows += [
                 _rated("sled 1.7 g", "max deviation from upright (deg)", label,
                        s["peak_tilt_deg"], T.SLED_ACTIVE_MAX_TILT),
+                _rated("sled 1.7 g", "flexor activation peak", label,
+                       s["peak_activation.flexor"], T.SLED_ACTIVE_FLEXOR_PEAK),
                 _rated("sled 1.7 g", "flexor activation, end of +1.7 g (steady, 0.5 s)",
                        label, ph1["steady_activation.flexor"], T.SLED_ACTIVE_FLEXOR_PHASE1),
                 _rated("sled 1.7 g", "extensor activation peak while braking", label,
@@ -145,6 +147,33 @@ def paper_rows(runs: dict, label: str) -> list[Row]:
             rows.append(_rated("circle 0.8 g", "roll, mean abs(roll) of the last 2 s (deg)", label,
                                window_mean(circle, 1, 6.0, 8.0, absolute=True),
                                T.CIRCLE_PASSIVE_ROLL))
+    return rows
+
+
+def ripple(run, steady: float = 0.5) -> tuple[float, str]:
+    """The largest peak-to-peak activation of any group or roller side over the steady windows
+    of a run: the last ``steady`` s at rest before the event (the lead-in) and the last
+    ``steady`` s of each of the scenario's phases (``metrics.summary``'s ``ripple_activation``);
+    with the window and channel where it is largest."""
+    t0 = float(run.scenario.t[0])
+    windows = [(max(t0, -steady), 0.0, "at rest before")] if t0 < 0 else []
+    windows += [(a, b, label) for a, b, label in run.scenario.phases]
+    worst, where = -np.inf, ""
+    for a, b, label in windows:
+        s = window_summary(run, a, b - 1e-9)
+        for k, v in s.items():
+            if k.startswith("ripple_activation.") and np.isfinite(v) and v > worst:
+                worst, where = v, f"{label}, {k.split('.', 1)[1]}"
+    return float(worst), where
+
+
+def smoothness_rows(runs: list, label: str) -> list[Row]:
+    """Per scenario of an active rider: :func:`ripple` <= 0.05 (issue 10)."""
+    rows = []
+    for r in runs:
+        v, where = ripple(r)
+        rows.append(_rated(f"smoothness: {r.scenario.name}", "activation ripple (p-p), rest and "
+                           f"steady phases; worst: {where}", label, v, T.RIPPLE_MAX))
     return rows
 
 

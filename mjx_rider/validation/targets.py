@@ -82,4 +82,11 @@ SLED_PASSIVE_FLEXION_PEAK = in_range(70.0, 80.0, PAPER, "70 .. 80")
 SLED_PASSIVE_BRAKING = in_range(55.0, 65.0, PAPER, "~60 (55 .. 65)")
 CIRCLE_PASSIVE_ROLL = in_range(25.0, 35.0, PAPER, "~30 (25 .. 35)")
 CIRCLE_ACTIVE_ROLL = in_range(0.0, 6.0, PAPER, "< 6")
+# issue 10's smoothness and effort limits on the paper's active rider: the paper's activation
+# curves are smooth, and its flexors stay at 15-25 % in the sled's +1.7 g phase
+SMOOTH = ("issue 10: no group oscillates by more than 0.05 (peak to peak) at rest or in a "
+          "steady phase; the paper's activation curves are smooth")
+RIPPLE_MAX = in_range(0.0, 0.05, SMOOTH, "<= 0.05")
+SLED_ACTIVE_FLEXOR_PEAK = in_range(0.0, 0.50, "issue 10 (the paper: 15-25 % in phase 1)",
+                                   "<= 50 %")
 BRAKING_ACTIVE_PITCH = in_range(0.0, 6.0, PAPER + "; volunteers (0.4 g aware): +-2", "<= 6")
