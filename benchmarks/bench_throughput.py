@@ -55,8 +55,9 @@ def random_params(n: int, seed: int):
 
     return draw(n, seed)
 
-FIELDS = ("kind", "device", "card", "batch", "worlds", "steps", "dt", "compile_s", "run_s",
-          "rate", "unit", "peak_mem_gb", "status_ok", "jax", "mujoco", "date", "command")
+FIELDS = ("kind", "device", "card", "batch", "worlds", "steps", "dt", "compile_s", "first_s",
+          "run_s", "rate", "unit", "peak_mem_gb", "status_ok", "jax", "mujoco", "date", "command")
+SHOWN = 14  # the columns of the Markdown table
 
 
 def _device_row(device) -> dict:
@@ -88,13 +89,17 @@ def forward(model, scen, n: int, device) -> dict:
     pb = random_params(n, seed=n)
     reduce = _lean(batch)
     opts = dict(chunk_size=n, progress=False, devices=[device])
+    t0 = time.perf_counter()
     batch.run(pb, reduce, **opts)  # compile (ahead of time, timed apart) + first run
+    first = time.perf_counter() - t0
     t0 = time.perf_counter()
     res = batch.run(pb, reduce, **opts)
     run_s = time.perf_counter() - t0
     steps = batch.steps
+    compile_s = sum(batch.compile_seconds.values())
     return {"kind": "forward", "batch": n, "worlds": n, "steps": steps, "dt": model.dt,
-            "compile_s": round(sum(batch.compile_seconds.values()), 2), "run_s": round(run_s, 3),
+            "compile_s": round(compile_s, 2), "first_s": round(first - compile_s, 3),
+            "run_s": round(run_s, 3),
             "rate": n * steps / run_s, "unit": "world-steps/s",
             "peak_mem_gb": _peak_gb(device), "status_ok": int((res.status == 0).sum())}
 
@@ -123,7 +128,8 @@ def gradient(model, scen, n: int, device) -> dict:
         values, _, _ = jax.block_until_ready(f(zs))
         run_s = time.perf_counter() - t0
     return {"kind": "gradient", "batch": n, "worlds": n, "steps": batch.steps, "dt": model.dt,
-            "compile_s": round(first - run_s, 2), "run_s": round(run_s, 3), "rate": n / run_s,
+            "compile_s": round(first - run_s, 2), "first_s": None, "run_s": round(run_s, 3),
+            "rate": n / run_s,
             "unit": "gradients/s", "peak_mem_gb": _peak_gb(device),
             "status_ok": int(np.isfinite(np.asarray(values)).sum())}
 
@@ -167,29 +173,33 @@ def native(model, scen, nbatch: int) -> dict:
             "peak_mem_gb": None, "status_ok": nbatch}
 
 
-def _print(row):
-    print("| " + " | ".join(str(row.get(k, "")) if k != "rate" else f"{row['rate']:,.0f}"
-                            for k in FIELDS[:13]) + " |", flush=True)
+def _cells(row) -> str:
+    return "| " + " | ".join(f"{row['rate']:,.0f}" if k == "rate" else str(row.get(k, ""))
+                             for k in FIELDS[:SHOWN]) + " |"
 
 
-def _write(rows, out: Path) -> None:
+def _start(out: Path, base: dict) -> None:
+    """The Markdown section's header for this run (rows follow as they are measured)."""
     out.mkdir(parents=True, exist_ok=True)
+    head = "| " + " | ".join(FIELDS[:SHOWN]) + " |\n|" + "---|" * SHOWN
+    with open(out / "throughput.md", "a") as f:
+        f.write(f"\n\n### {base['date']} — `{base['command']}`\n"
+                f"jax {base['jax']}, mujoco {base['mujoco']}, "
+                f"{'float64' if jax.config.jax_enable_x64 else 'float32'}\n\n{head}\n")
+
+
+def _append(row: dict, out: Path) -> None:
+    """One measured row, printed and appended to the CSV and the Markdown table at once: a run
+    killed by its time limit keeps every row it finished."""
+    print(_cells(row), flush=True)
     new = not (out / "throughput.csv").exists()
     with open(out / "throughput.csv", "a", newline="") as f:
         w = csv.DictWriter(f, FIELDS)
         if new:
             w.writeheader()
-        for r in rows:
-            w.writerow({k: r.get(k) for k in FIELDS})
-    head = "| " + " | ".join(FIELDS[:13]) + " |\n|" + "---|" * 13
-    body = "\n".join("| " + " | ".join(
-        f"{r['rate']:,.0f}" if k == "rate" else str(r.get(k, "")) for k in FIELDS[:13]) + " |"
-        for r in rows)
+        w.writerow({k: row.get(k) for k in FIELDS})
     with open(out / "throughput.md", "a") as f:
-        f.write(f"\n\n### {rows[0]['date']} — `{rows[0]['command']}`\n"
-                f"jax {rows[0]['jax']}, mujoco {rows[0]['mujoco']}, "
-                f"{'float64' if jax.config.jax_enable_x64 else 'float32'}\n\n{head}\n{body}\n")
-    _plots(rows, out)
+        f.write(_cells(row) + "\n")
 
 
 def _plots(rows, out: Path) -> None:
@@ -231,14 +241,16 @@ def main(argv=None) -> int:
     device = jax.devices()[0]
     scen = sc.sled(model.dt, lead_in=0.2).truncated(0.2 + a.horizon)
     base = _device_row(device)
+    out = Path(a.out)
+    _start(out, base)
     rows = []
-    print("| " + " | ".join(FIELDS[:13]) + " |", flush=True)
-    # a time limit (SIGTERM) still writes the rows measured so far
+    print("| " + " | ".join(FIELDS[:SHOWN]) + " |", flush=True)
+    # a time limit (SIGTERM) ends the run between rows; the rows so far are already written
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(124))
     try:
         # the baseline first: it is cheap, and every later row is read against it
         rows.append({**base, **native(model, scen, a.native_batch)})
-        _print(rows[-1])
+        _append(rows[-1], out)
         jobs = [("forward", int(n)) for n in a.batches.split(",") if n] + \
                [("gradient", int(n)) for n in a.grad_batches.split(",") if n]
         for kind, n in jobs:
@@ -249,13 +261,13 @@ def main(argv=None) -> int:
                 print(f"{kind} batch {n}: {type(e).__name__}: {str(e)[:200]}", flush=True)
                 continue
             rows.append({**base, **r})
-            _print(rows[-1])
+            _append(rows[-1], out)
         if a.paper:
             rows.append({**base, **paper(model, a.paper, device)})
-            _print(rows[-1])
+            _append(rows[-1], out)
     finally:
         if rows:
-            _write(rows, Path(a.out))
+            _plots(rows, out)
     return 0
 
 

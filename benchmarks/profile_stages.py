@@ -4,7 +4,8 @@
 
 Each stage is the step cut after one more piece of the real step (``mjx_rider.rollout._step``),
 vmapped over ``--batch`` worlds (``default_params()``) and scanned over ``--steps`` steps, with
-the compile timed apart (ahead of time) from a second, timed run:
+the compile timed apart (ahead of time), then the first run (a first execution can cost more than
+the compile: it did on an H100, 2026-12-15), then a second, timed run:
 
   kinematics      mjx kinematics + com_pos (body poses)
   +tendons        + the 144 muscle paths (mjx smooth.tendon: lengths, Jacobian)
@@ -107,12 +108,14 @@ def run_stage(model, prog, drive, level: int, batch: int, device) -> dict:
     t0 = time.perf_counter()
     comp = f.lower(pb).compile()
     compile_s = time.perf_counter() - t0
+    t0 = time.perf_counter()
     jax.block_until_ready(comp(pb))
+    first_s = time.perf_counter() - t0  # apart: on the H100 (2026-12-15) it was the slow part
     t0 = time.perf_counter()
     q = jax.block_until_ready(comp(pb))
     run_s = time.perf_counter() - t0
     steps = int(drive.veh_pos.shape[0])
-    return {"stage": STAGES[level], "compile_s": compile_s, "run_s": run_s,
+    return {"stage": STAGES[level], "compile_s": compile_s, "first_s": first_s, "run_s": run_s,
             "us_per_world_step": 1e6 * run_s / (batch * steps),
             "world_steps_per_s": batch * steps / run_s, "finite": bool(np.isfinite(q).all())}
 
@@ -132,30 +135,29 @@ def main(argv=None) -> int:
     # the sled's first --steps steps from its onset (the +1.7 g phase: muscles working)
     drive = sc.sled(model.dt, lead_in=0.0).truncated(a.steps * model.dt).drive()
     prog = rollout.make_rollout(model, rollout.Settings()).args[0]
-    rows = []
-    head = "| stage | compile s | run s | us / world-step | world-steps/s | increment us | finite |"
-    print(head + "\n|---|---|---|---|---|---|---|", flush=True)
-    prev = 0.0
-    for i in (int(s) for s in a.stages.split(",")):
-        r = run_stage(model, prog, drive, i, a.batch, device)
-        r["increment"] = r["us_per_world_step"] - prev
-        prev = r["us_per_world_step"]
-        rows.append(r)
-        print(f"| {r['stage']} | {r['compile_s']:.1f} | {r['run_s']:.3f} | "
-              f"{r['us_per_world_step']:.4f} | {r['world_steps_per_s']:,.0f} | "
-              f"{r['increment']:+.4f} | {r['finite']} |", flush=True)
+    head = ("| stage | compile s | first run s | run s | us / world-step | world-steps/s | "
+            "increment us | finite |")
+    sep = "|---|---|---|---|---|---|---|---|"
+    print(head + "\n" + sep, flush=True)
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
-    with open(out / "profile_stages.md", "a") as f:
+    with open(out / "profile_stages.md", "a") as f:  # each row written as it is measured
         f.write(f"\n\n### {datetime.date.today()} — `python {' '.join(sys.argv)}`\n"
                 f"{device.platform} {device.device_kind}, batch {a.batch}, {a.steps} steps, "
                 f"dt {model.dt}, jax {jax.__version__}, mujoco {md.version('mujoco')}, "
-                f"{'float64' if jax.config.jax_enable_x64 else 'float32'}\n\n"
-                f"{head}\n|---|---|---|---|---|---|---|\n")
-        for r in rows:
-            f.write(f"| {r['stage']} | {r['compile_s']:.1f} | {r['run_s']:.3f} | "
-                    f"{r['us_per_world_step']:.4f} | {r['world_steps_per_s']:,.0f} | "
-                    f"{r['increment']:+.4f} | {r['finite']} |\n")
+                f"{'float64' if jax.config.jax_enable_x64 else 'float32'}\n\n{head}\n{sep}\n")
+        f.flush()
+        prev = 0.0
+        for i in (int(s) for s in a.stages.split(",")):
+            r = run_stage(model, prog, drive, i, a.batch, device)
+            line = (f"| {r['stage']} | {r['compile_s']:.1f} | {r['first_s']:.2f} | "
+                    f"{r['run_s']:.3f} | {r['us_per_world_step']:.4f} | "
+                    f"{r['world_steps_per_s']:,.0f} | {r['us_per_world_step'] - prev:+.4f} | "
+                    f"{r['finite']} |")
+            prev = r["us_per_world_step"]
+            print(line, flush=True)
+            f.write(line + "\n")
+            f.flush()
     return 0
 
 

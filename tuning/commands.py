@@ -218,6 +218,11 @@ def add_subcommands(sub) -> None:
                    help="ZN: length of each excitation run (s)")
     t.add_argument("--zn-load-g", type=float, default=0.2, metavar="G",
                    help="ZN: size of the load step (g)")
+    t.add_argument("--zn-relative", action="store_true",
+                   help="weigh each scenario by 1 / ZN's objective on it: minimise the mean "
+                        "ratio to ZN (a scenario no gain set can fix does not drown the others)")
+    t.add_argument("--start-from-zn", action="store_true",
+                   help="start the search at the ZN gains (clipped into the spec's bounds)")
     t.add_argument("--no-plots", action="store_true", help="skip comparison.png")
     _common(t)
     t.set_defaults(func=cmd_tune)
@@ -339,6 +344,7 @@ def cmd_tune(a: argparse.Namespace) -> int:
          f"parameter(s), objective {terms}, out {rd.path}")
     zn = ZNConfig(points=a.zn_points, duration=a.zn_duration, load_g=a.zn_load_g, file=a.zn)
     config = TuneConfig(a.method, search_cfg, zn, _settings(a), plots=not a.no_plots,
+                        zn_relative=a.zn_relative, start_from_zn=a.start_from_zn,
                         extra={"command": "tune", "spec_arg": a.spec, "duration": a.duration},
                         inputs=_tune_inputs(a, names))
     report = _guard(lambda: tune(model, scenarios, spec, objective, config,

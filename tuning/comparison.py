@@ -50,10 +50,15 @@ def comparison_markdown(comp: dict) -> str:
     def f(x, unit=""):
         return "-" if x is None or not math.isfinite(x) else f"{x:.3g}{unit}"
 
+    w = comp.get("scenario_weights")
+    mean = "mean over scenarios" if w is None else (
+        "scenarios weighted by 1 / ZN's objective, mean weight 1: "
+        + ", ".join(f"{n} {x:.3g}" for n, x in zip(comp["scenarios"], w, strict=True)))
     lines = [
         f"# Tuned ({comp['method']}) vs Ziegler-Nichols", "",
-        f"Objective: `{comp['objective_text']}` (mean over scenarios: ZN "
-        f"{f(comp['overall']['zn'])}, ours {f(comp['overall']['ours'])}).", "",
+        f"Objective: `{comp['objective_text']}` ({mean}: ZN "
+        f"{f(comp['overall']['zn'])}, ours {f(comp['overall']['ours'])}). The per-scenario "
+        "columns are unweighted.", "",
         f"Paper on ZN: {PAPER_ZN}.", "",
         "| scenario | objective ZN | objective ours | peak dev. ZN (deg) | peak dev. ours (deg) "
         "| peak act. ZN | peak act. ours | paper (active model) |",

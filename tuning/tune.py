@@ -7,6 +7,12 @@ the Ziegler-Nichols gains (``method="zn"``); it always runs (or loads) the ZN ba
 :mod:`tuning.comparison`. With a run folder it writes the manifest, ``zn.json``, the search's
 checkpoints and history (``search/``), ``comparison.md`` / ``.json`` / ``.png`` and
 ``result.json`` (its ``"params"`` key is read by ``mjx-rider simulate --params``).
+
+Two options tie the search to the baseline (``TuneConfig``): ``zn_relative`` weighs each
+scenario by 1 / (ZN's objective on it), so the search minimises the mean ratio to ZN and a
+scenario with a large objective that no gain set can lower much (the 1.7 g sled, whose flexors
+are too weak for it) does not drown the others; ``start_from_zn`` starts the search at the ZN
+gains (clipped into the spec's bounds).
 """
 
 from __future__ import annotations
@@ -71,6 +77,8 @@ class TuneConfig:
     zn: ZNConfig = ZNConfig()
     settings: rollout.Settings = rollout.Settings()
     plots: bool = True
+    zn_relative: bool = False  # scenario weights 1 / ZN's objective (module docstring)
+    start_from_zn: bool = False  # the search starts at the ZN gains
     extra: dict = dataclasses.field(default_factory=dict)
     inputs: dict = dataclasses.field(default_factory=dict)
 
@@ -79,6 +87,7 @@ class TuneConfig:
         return {"tune": {
             "method": self.method, "scenarios": [s.name for s in scenarios],
             "objective": dict(objective.terms), "t_from": objective.t_from,
+            "zn_relative": self.zn_relative, "start_from_zn": self.start_from_zn,
             "spec": spec.to_dict(), "model": str(model.path), "timestep_s": model.dt,
             "record_every": self.settings.record_every, "dtype": str(jnp.zeros(()).dtype),
             "seed": self.search.seed, "zn": dataclasses.asdict(self.zn),
@@ -135,25 +144,40 @@ def baseline(model: RiderModel, base: RiderParams, zn: ZNConfig, rd: RunDir | No
     return res.params, d
 
 
-def _search(spec, method, search_cfg, model, scenarios, objective, settings, rd, run):
+def zn_weights(model, scenarios, objective, settings, zn_params) -> np.ndarray:
+    """Scenario weights 1 / (ZN's objective on the scenario), normalised to mean 1; a scenario
+    where ZN fails (+inf) or scores <= 0 gets the mean weight of the others (1 if none)."""
+    ev = make_evaluator(model, scenarios, objective, settings, metrics=False, options=QUIET)
+    j = np.asarray(ev(stack_params([zn_params])).per_scenario[0], float)
+    good = np.isfinite(j) & (j > 0)
+    w = np.ones(len(j))
+    if good.any():
+        w[good] = 1.0 / j[good]
+        w[~good] = w[good].mean()
+    return w / w.mean()
+
+
+def _search(spec, method, search_cfg, model, scenarios, objective, settings, rd, run,
+            weights=None):
     """``(tuned params, best loss, history, elapsed s)`` of the search (None for ``zn``)."""
     sub = RunConfig(None if rd is None else rd.subdir(SEARCH_DIR), run.resume, run.progress)
     if method == "cmaes":
-        ev = make_evaluator(model, scenarios, objective, settings, metrics=False,
-                            options=QUIET)
+        ev = make_evaluator(model, scenarios, objective, settings, weights=weights,
+                            metrics=False, options=QUIET)
         found = search(spec, search_cfg, sub, loss_batch=ev.loss_fn_batch(spec))
     else:
         ev = make_evaluator(model, scenarios, objective, settings._replace(checkpoint=True),
-                            metrics=False, options=QUIET)
+                            weights=weights, metrics=False, options=QUIET)
         found = search(spec, search_cfg, sub, loss_single=ev.loss_fn_single(spec),
                        final_eval=True)
     return spec.to_params(jnp.asarray(found.best_z)), found.best_loss, found.history, \
         found.elapsed_s
 
 
-def _compare(names, scenarios, model, objective, settings, zn_params, tuned, method, plot):
+def _compare(names, scenarios, model, objective, settings, zn_params, tuned, method, plot,
+             weights=None):
     """Evaluate ZN and tuned on every scenario: (evaluation, comparison dict)."""
-    ev = make_evaluator(model, scenarios, objective, settings, metrics=True,
+    ev = make_evaluator(model, scenarios, objective, settings, weights=weights, metrics=True,
                         traces=plot is not None, options=QUIET)
     both = ev(stack_params([from_dict(params_to_dict(zn_params)),
                             from_dict(params_to_dict(tuned))]))
@@ -166,6 +190,7 @@ def _compare(names, scenarios, model, objective, settings, zn_params, tuned, met
         "method": method, "objective": dict(objective.terms),
         "objective_text": ",".join(f"{k}={v:g}" for k, v in objective.terms.items()),
         "overall": {"zn": float(both.loss[0]), "ours": float(both.loss[1])},
+        "scenario_weights": None if weights is None else [float(x) for x in weights],
         "paper_zn": comparison.PAPER_ZN,
         "scenarios": {n: {"paper": comparison.PAPER_ACTIVE.get(
             Path(n).stem if n.endswith(".csv") else n, "-"), "zn": zn_rows[n],
@@ -194,15 +219,22 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
                           {"search": search_cfg.seed}, config.inputs, resume=run.resume)
         run = dataclasses.replace(run, run_dir=rd)
     zn_params, zn_dict = baseline(model, spec.base, config.zn, rd, run.resume, log)
+    weights = None
+    if config.zn_relative:
+        weights = zn_weights(model, scenarios, objective, settings, zn_params)
+        log("scenario weights 1 / ZN objective (mean 1): "
+            + ", ".join(f"{n} {w:.3g}" for n, w in zip(names, weights, strict=True)))
+    if config.start_from_zn:
+        spec = spec.warm_start({"params": params_to_dict(zn_params)})
     if method == "zn":
         tuned, best_loss, history, elapsed = zn_params, math.nan, [], 0.0
     else:
         tuned, best_loss, history, elapsed = _search(
-            spec, method, search_cfg, model, scenarios, objective, settings, rd, run)
+            spec, method, search_cfg, model, scenarios, objective, settings, rd, run, weights)
     log("evaluating ZN and tuned gains on every scenario...")
     plot = rd.path / "comparison.png" if config.plots and rd is not None else None
     both, comp = _compare(names, scenarios, model, objective, settings, zn_params, tuned,
-                          method, plot)
+                          method, plot, weights)
     values = np.asarray(spec.values(tuned), float)
     result = {
         "params": params_to_dict(tuned), "method": method, "objective": dict(objective.terms),
@@ -210,7 +242,8 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
         "zn_loss": float(both.loss[0]), "zn_params": params_to_dict(zn_params),
         "free": {n: {"value": float(v), "lo": e.lo, "hi": e.hi}
                  for n, v, e in zip(spec.names, values, spec.free, strict=True)},
-        "scenarios": names, "n_history": len(history), "timings_s": {"search": elapsed},
+        "scenarios": names, "scenario_weights": comp["scenario_weights"],
+        "n_history": len(history), "timings_s": {"search": elapsed},
         "zn_elapsed_s": zn_dict.get("elapsed_s"),
     }
     if rd is not None:

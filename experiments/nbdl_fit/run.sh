@@ -54,6 +54,10 @@ resume=()
 [ "${RESUME:-0}" = 1 ] && resume=(--resume) || resume=(--force)
 fit_args=(--trials "${trials[@]}" --holdout "${HOLDOUT[@]}" --relative-angles
           --spec "$here/spec_nbdl.json" --lead-in 0.5 --record-every 2 --seed 0 --no-progress)
+# each scenario weighed by 1 / ZN's objective and the search started at the ZN gains: the sled,
+# which no gain set can hold (its flexors are too weak: experiments/README.md), would otherwise
+# drown the circle and the braking sled (a 12 x 15 CPU run without them: circle worse than ZN)
+TUNE_FLAGS=${TUNE_FLAGS:---zn-relative --start-from-zn}
 OBJ=${OBJ:-upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2,activation_ripple=50}
 
 {
@@ -82,8 +86,8 @@ tune_step() {  # name base_variant spec
     || return
   run "$name" 420 mjx_rider tune --method cmaes --spec "$spec" --base "$out/$variant.json" \
     --scenarios sled,circle,braking_0.4g --objective "$OBJ" --popsize "$TPOP" \
-    --generations "$TGENS" --seed 0 --no-progress "${tune_extra[@]}" "${resume[@]}" \
-    --out "$out/$name"
+    --generations "$TGENS" --seed 0 --no-progress $TUNE_FLAGS "${tune_extra[@]}" \
+    "${resume[@]}" --out "$out/$name"
 }
 
 for s in "${steps[@]}"; do
