@@ -121,6 +121,20 @@ def test_fit_unknown_holdout_and_empty_dir(tmp_path, capsys):
     assert str(empty) in _error_line(capsys)
 
 
+def test_fit_objective_needs_a_tracking_term(tmp_path, capsys):
+    t = np.arange(0, 0.5, 0.01)
+    write_table(tmp_path / "S02_ok.csv", {"time_s": t, "sled_ax_mps2": 0 * t,
+                                          "head_pitch_deg": 0 * t})
+    for obj, where in (("activation_ripple=30", ["--objective", "tracking"]),
+                       ("tracking_rms=1,ripple=3", ["unknown term 'ripple'"])):
+        rc = cli.main(["fit", "--trials", str(tmp_path), "--objective", obj, "--out",
+                       str(tmp_path / "run")])
+        assert rc == 2
+        line = _error_line(capsys)
+        assert all(w in line for w in where), line
+        assert not (tmp_path / "run").exists()
+
+
 @pytest.mark.parametrize(
     "args, where",
     [

@@ -68,6 +68,10 @@ class FitConfig:
     uncertainty: bool = True
     plots: bool = True
     extra: dict = dataclasses.field(default_factory=dict)
+    # the loss: a tracking term, optionally plus terms on the activations over the whole
+    # recording (lead-in included), e.g. activation_ripple against a reflex that holds the head
+    # at rest by a limit cycle
+    objective: Objective = OBJECTIVE
 
 
 def _trials(trials) -> list[Trial]:
@@ -91,6 +95,9 @@ def _manifest_config(model, trials, held, spec, search_cfg, cfg, prepared) -> di
         "trials": {t.name: t.sha256 for t in trials}, "holdout": [t.name for t in held],
         "spec": spec.to_dict(), "seed": int(search_cfg.seed), **search_cfg.record(),
         "uncertainty": bool(cfg.uncertainty), "relative": bool(cfg.relative), **cfg.extra,
+        # only when not the default, so that runs made before the option still resume
+        **({} if dict(cfg.objective.terms) == dict(OBJECTIVE.terms)
+           else {"objective": dict(cfg.objective.terms)}),
     }}
 
 
@@ -106,11 +113,11 @@ def _open_run(run: RunConfig, config: dict, trials, seed: int) -> RunDir | None:
     return rd
 
 
-def _losses(spec, model, fit_prep, settings):
+def _losses(spec, model, fit_prep, settings, objective=OBJECTIVE):
     """(population loss ``(N, dim) -> (N,)``, differentiable ``(dim,) -> ()``) of the fit."""
     scen = [pt.scenario for pt in fit_prep]
     refs = [pt.reference for pt in fit_prep]
-    ev = make_evaluator(model, scen, OBJECTIVE, settings, references=refs, smooth=True,
+    ev = make_evaluator(model, scen, objective, settings, references=refs, smooth=True,
                         metrics=False, options=BatchOptions(progress=False))
     return ev.loss_fn_batch(spec), ev.loss_fn_single(spec)
 
@@ -205,7 +212,10 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
     fit_prep = [prepared[t.name] for t in fit_set]
     cfg = _manifest_config(model, trials, held, spec, search_cfg, config, prepared)
     rd = _open_run(run, cfg, trials, search_cfg.seed)
-    loss_batch, loss_single = _losses(spec, model, fit_prep, config.settings)
+    if not config.objective.needs_reference or config.objective.t_from is not None:
+        raise InputError("fit: the objective needs a tracking term (tracking_rms or "
+                         "tracking_iso) and the whole recording as its window (t_from=None)")
+    loss_batch, loss_single = _losses(spec, model, fit_prep, config.settings, config.objective)
     timings["prepare_s"] = time.perf_counter() - t_start
 
     sub = RunConfig(None if rd is None else rd.subdir(SEARCH_DIR), run.resume, run.progress)

@@ -52,8 +52,14 @@ if [ "${QUICK:-0}" = 1 ]; then
 fi
 resume=()
 [ "${RESUME:-0}" = 1 ] && resume=(--resume) || resume=(--force)
+# the fit's loss: head pitch tracking plus the activations' fast part over the whole recording,
+# lead-in included: without it a 12 x 25 CPU fit held the head at rest by a flexor limit cycle
+# (0.88 peak to peak) whose phase at impact the tracking then exploited (validate, with another
+# lead-in, rated that neck 0.60 ISO at 8 g)
+FIT_OBJ=${FIT_OBJ:-tracking_rms=1,activation_ripple=30}
 fit_args=(--trials "${trials[@]}" --holdout "${HOLDOUT[@]}" --relative-angles
-          --spec "$here/spec_nbdl.json" --lead-in 0.5 --record-every 2 --seed 0 --no-progress)
+          --spec "$here/spec_nbdl.json" --lead-in 0.5 --record-every 2 --seed 0 --no-progress
+          --objective "$FIT_OBJ")
 # each scenario weighed by 1 / ZN's objective and the search started at the ZN gains: the sled,
 # which no gain set can hold (its flexors are too weak: experiments/README.md), would otherwise
 # drown the circle and the braking sled (a 12 x 15 CPU run without them: circle worse than ZN)
