@@ -1,21 +1,37 @@
 #!/usr/bin/env bash
-# Issue 11 study, local part: AD elasticities of the calibrated rider (the NBDL fit,
-# base_fitted.json) without and with a 1.5 kg helmet, for the braking-onset peak (0.4 g), the
-# circle's steady roll and the NBDL 8 g / 12 g head flexion peaks (one run each, T1 input).
-#   bash experiments/sensitivity/run_local.sh OUT_DIR        (CPU: ~10-20 min on 2 cores)
+# Issue 11 study, local part: AD elasticities (d log y / d log p, jacfwd) of the calibrated
+# rider without and with a 1.5 kg helmet (SCIENCE.md: helmets 1.3-1.7 kg):
+#   paper scenarios, default_params() (the paper's controller tuned on the fitted neck):
+#     the 0.4 g braking-onset peak pitch, the circle's steady roll, peak extensor activation;
+#   NBDL 8 g / 12 g (one calibration run each, T1 input), the fitted physiological neck
+#     (FIT_RESULT, default experiments/results/nbdl_fit/cpu_cmaes_12x25_physio/result.json):
+#     the head flexion peak.
+#   bash experiments/sensitivity/run_local.sh OUT_DIR [FIT_RESULT.json]   (CPU: ~15-25 min)
 set -eu
-out=${1:?usage: run_local.sh OUT_DIR}
+out=${1:?usage: run_local.sh OUT_DIR [FIT_RESULT.json]}
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
+fit=${2:-$root/experiments/results/nbdl_fit/cpu_cmaes_12x25_physio/result.json}
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
 py=${PYTHON:-python}
 mjx() { "$py" -c 'import sys; from tuning.cli import main; sys.exit(main(sys.argv[1:]))' "$@"; }
 nbdl="$root/experiments/data/nbdl"
+mkdir -p "$out"
+# the four bases: default / fitted, each without and with the helmet
+"$py" - "$fit" "$out" <<'PY'
+import sys
+import numpy as np
+from mjx_rider import params as rp
+fit, out = sys.argv[1], sys.argv[2]
+for name, p in (("default", rp.default_params()), ("fitted", rp.load(fit))):
+    rp.save(f"{out}/base_{name}.json", p)
+    rp.save(f"{out}/base_{name}_helmet.json", p._replace(helmet_mass=np.asarray(1.5)))
+PY
 for h in "" _helmet; do
-  mjx sensitivity --method local --spec "$here/spec_local.json" --base "$here/base_fitted$h.json" \
+  mjx sensitivity --method local --spec "$here/spec_local.json" --base "$out/base_default$h.json" \
     --scenarios braking_0.4g,circle --outputs peak_pitch_deg,steady_roll_deg,peak_activation.extensor \
     --no-progress --force --out "$out/paper$h"
-  mjx sensitivity --method local --spec "$here/spec_local.json" --base "$here/base_fitted$h.json" \
+  mjx sensitivity --method local --spec "$here/spec_local.json" --base "$out/base_fitted$h.json" \
     --scenarios "$nbdl/nbdl_8g_frontal_1587.csv,$nbdl/nbdl_12g_frontal_1607.csv" \
     --outputs peak_pitch_deg --no-progress --force --out "$out/nbdl$h"
 done
