@@ -91,7 +91,12 @@ class FitReport:
         kind = self.uncertainty.get("kind")
         col = {"curvature": "std (Gauss-Newton curvature)",
                "population": "search spread (CMA-ES sigma; not a standard error)"}.get(kind, "std")
-        lines = [f"# Fit ({self.method}): mean RMS over fit trials {self.loss:.4g} deg", "",
+        obj = self.config.get("objective") if isinstance(self.config, dict) else None
+        head = (f"mean RMS over fit trials {self.loss:.4g} deg" if obj is None else
+                f"loss over fit trials {self.loss:.4g} (objective "
+                + ", ".join(f"{k}={v:g}" for k, v in obj.items())
+                + "; the tracking RMS per trial is in the table below)")
+        lines = [f"# Fit ({self.method}): {head}", "",
                  f"| parameter | value | {col} | bounds |", "|---|---|---|---|"]
         for n, d in self.free().items():
             std = "-" if d["std"] is None else f"{d['std']:.3g}"
