@@ -60,6 +60,7 @@ def test_nbdl_rows_and_figure(result):
     assert (result / "nbdl_head_pitch.png").exists()
     for run in doc["details"]["nbdl"].values():
         assert 0.0 <= run["iso18571"] <= 1.0 and run["peak_deg"] > 20.0
+        assert abs(run["onset_pitch_deg"]) < 45.0  # the head sits upright-ish before onset
 
 
 def test_ripple_reads_rest_and_each_phase_end():
@@ -100,3 +101,36 @@ def test_ripple_reads_rest_and_each_phase_end():
     assert v == pytest.approx(0.03, rel=0.05) and where == "at rest before, extensor"
     (row,) = cases.smoothness_rows([Run(scen, out, 0, -1)], "default")
     assert row.passed is False and row.target == "<= 0.05"
+
+
+def test_nbdl_metrics_compare_changes_from_onset():
+    """The volunteers' curves are zeroed at sled onset: a model head that sits at 12 deg and
+    then moves exactly like the volunteer rates ISO 1, RMS 0, with the volunteer's peak."""
+    from dataclasses import replace
+    from pathlib import Path
+
+    import numpy as np
+
+    from mjx_rider import scenarios as sc
+    from mjx_rider.model import GROUPS
+    from mjx_rider.rollout import Outputs
+    from mjx_rider.validation.dynamics import NBDLRun, Run, nbdl_metrics
+
+    dt = 0.001
+    t = np.arange(-0.5, 0.3, dt)  # scenario time, 0.5 s lead-in
+    tm = np.arange(0.0, 0.3, dt)
+    meas = 70.0 * np.sin(np.pi * np.clip(tm / 0.42, 0, 1)) ** 2  # peak 70 deg at 0.21 s
+    pitch = np.full(len(t), 12.0)
+    pitch[t >= -1e-9] += meas
+    n = len(t)
+    z = np.zeros
+    out = Outputs(t=t - t[0], head=np.stack([pitch, z(n), z(n)], 1), t1=z((n, 2)),
+                  neck_angles=z((n, 6)), activation=z((n, len(GROUPS))),
+                  activation_side=z((n, 2)), forces=z((n, 0)), qpos=z((n, 0)),
+                  muscle_activation=z((n, 0)), vehicle_error=z(n))
+    scen = replace(sc.braking(dt, 0.2), t=t, phases=())
+    r = nbdl_metrics(Run(scen, out, 0, -1), NBDLRun("x", "8g", Path("x.csv"), tm, meas))
+    assert r["onset_pitch_deg"] == pytest.approx(12.0)
+    assert r["peak_deg"] == pytest.approx(70.0, abs=1e-3)
+    assert r["peak_time_s"] == pytest.approx(0.21, abs=1.5e-3)
+    assert r["iso18571"] == pytest.approx(1.0, abs=1e-6) and r["rms_deg"] < 1e-9

@@ -100,18 +100,25 @@ _ISO = jax.jit(lambda out, ref: metrics.iso_per_channel(out, ref)[0])
 
 def nbdl_metrics(run: Run, meas: NBDLRun) -> dict:
     """Head pitch peak (deg) and its time (s after onset) over the measured span, and the
-    ISO/TS 18571 rating against the measured head pitch (``metrics.iso_per_channel``)."""
+    ISO/TS 18571 rating against the measured head pitch (``metrics.iso_per_channel``). The
+    measured angles are zeroed at sled onset (SOURCE.md: every run starts at 0), so the model's
+    head pitch is taken as its change from the onset sample too (as ``fit --relative-angles``
+    does); ``onset_pitch_deg`` is the model's absolute pitch there."""
     t0 = float(run.scenario.t[0])
     n_lead = round(-t0 / float(run.out.t[1] - run.out.t[0]))
     L = len(meas.t)
-    end = meas.t[-1]
-    s = window_summary(run, 0.0, end)
-    ref = metrics.make_reference(pitch=meas.head_pitch, start=n_lead)
+    onset = float(run.out.head[n_lead, 0])
+    head = np.asarray(run.out.head).copy()
+    head[:, 0] -= onset
+    rel = run._replace(out=run.out._replace(head=head))
+    s = window_summary(rel, 0.0, meas.t[-1])
+    model_pitch = head[n_lead:n_lead + L, 0]
+    ref = metrics.make_reference(pitch=meas.head_pitch, start=n_lead, relative=True)
     iso = float(_ISO(_as_jax(run.out), ref))
-    model_pitch = np.asarray(run.out.head[n_lead:n_lead + L, 0])
     return {
         "peak_deg": s["pitch_max_deg"],
         "peak_time_s": s["pitch_max_time_s"],
+        "onset_pitch_deg": onset,
         "measured_peak_deg": float(meas.head_pitch.max()),
         "measured_peak_time_s": float(meas.t[int(np.argmax(meas.head_pitch))]),
         "iso18571": iso,

@@ -32,10 +32,13 @@ def markdown(rows: list[Row], header: str) -> str:
 
 
 def nbdl_markdown(per_run: dict) -> str:
-    lines = ["| run | params | peak (deg) | at (ms) | volunteer peak (deg) | at (ms) | "
-             "ISO/TS 18571 | RMS (deg) |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["Head pitch as its change from sled onset, as the measured curves (zeroed there); "
+             "the model's absolute pitch at onset beside it.", "",
+             "| run | params | pitch at onset (deg) | peak (deg) | at (ms) | volunteer peak (deg) "
+             "| at (ms) | ISO/TS 18571 | RMS (deg) |", "|---|---|---|---|---|---|---|---|---|"]
     for (name, label), r in per_run.items():
-        lines.append(f"| {name} | {label} | {r['peak_deg']:.1f} | {1e3 * r['peak_time_s']:.0f} | "
+        lines.append(f"| {name} | {label} | {r['onset_pitch_deg']:.1f} | {r['peak_deg']:.1f} | "
+                     f"{1e3 * r['peak_time_s']:.0f} | "
                      f"{r['measured_peak_deg']:.1f} | {1e3 * r['measured_peak_time_s']:.0f} | "
                      f"{r['iso18571']:.3f} | {r['rms_deg']:.1f} |")
     return "\n".join(lines)
@@ -150,7 +153,7 @@ def plot_nbdl(out: Path, per_run: dict) -> list[str]:
         ax.set_title(f"NBDL {sev} frontal", fontsize=10)
         ax.set_xlabel("time after sled onset (ms)")
         ax.legend(fontsize=7)
-    axs[0].set_ylabel("head pitch (deg), + flexion")
+    axs[0].set_ylabel("head pitch change from onset (deg), + flexion")
     fig.tight_layout()
     fig.savefig(out / "nbdl_head_pitch.png", dpi=110)
     plt.close(fig)
