@@ -112,41 +112,52 @@ def _pid(kp, ki, kd) -> PID:
 
 
 def _defaults() -> RiderParams:
-    rec = np.zeros((2, len(GROUPS)))
-    rec[1, GROUPS.index("roll_ext")] = 0.40  # extensor PID also drives trapezius/levator...
-    rec[1, GROUPS.index("yaw")] = 0.91  # ... and the splenii/SCM/semispinalis capitis, bilaterally
+    # The paper's controller tuned on the neck fitted to the NBDL calibration runs (issue 10;
+    # provenance in default_params' docstring), values rounded to 4 significant digits.
     return RiderParams(
-        flexor=_pid(5.0, 14.0, 0.16),
-        extensor=_pid(0.87, 1.4, 0.065),
-        roll=_pid(2.4, 0.27, 0.059),
+        flexor=_pid(8.942, 93.45, 2.687),
+        extensor=_pid(41.90, 97.18, 2.860),
+        roll=_pid(15.98, 78.82, 1.180),
         yaw=_pid(2.0, 2.0, 0.1),
         yaw_on=jnp.asarray(0.0, float),
         feedback=jnp.asarray(1.0, float),
-        delay=jnp.asarray(0.0, float),
-        cocontraction=jnp.asarray([0.017, 0.017, 0.0006, 0.014, 0.049], float),
-        tau_act=jnp.asarray(0.0, float),
-        tau_deact=jnp.asarray(0.0, float),
+        delay=jnp.asarray(0.0, float),  # the paper's controller: no neural delay
+        cocontraction=jnp.asarray([0.02215, 0.01544, 0.0006, 0.005288, 0.01351], float),
+        tau_act=jnp.asarray(0.01119, float),
+        tau_deact=jnp.asarray(0.08884, float),
         strength=jnp.asarray(CALIBRATED_STRENGTH, float),
-        passive_stiffness=jnp.ones(len(PASSIVE_DIRECTIONS)),
+        passive_stiffness=jnp.asarray([1.287, 1.0, 1.0, 1.0], float),
         passive_rom=jnp.ones(len(PASSIVE_DIRECTIONS)),
         passive_k0=jnp.asarray(1.0, float),
         passive_tone=jnp.asarray(1.0, float),
         passive_damping=jnp.asarray(1.0, float),
         antiwindup=jnp.asarray(10.0, float),
-        tau_d=jnp.asarray(0.0, float),
-        recruit=jnp.asarray(rec, float),
+        tau_d=jnp.asarray(0.005, float),
+        recruit=jnp.zeros((2, len(GROUPS))),  # the paper's groups only
         helmet_mass=jnp.asarray(0.0, float),
         helmet_com=jnp.asarray(HELMET_COM, float),
     )
 
 
 def default_params(**overrides) -> RiderParams:
-    """Gains that hold the head in the paper's scenarios.
+    """The paper's controller on the calibrated human neck (issue 10).
 
-    Chosen by batched random search, not by hand: the best of 4096 random gain sets over the
-    sled, circle and both braking scenarios (``benchmarks/bench_rollout.py --sweep`` on an H200,
-    2026-12-13, ``benchmarks/results/sweep_best_2026-12-13.json``), rounded to 2 digits. The
-    paper's gains are not published. ``experiments/README.md`` compares them with ZN and tuned.
+    Two steps of ``experiments/nbdl_fit/run.sh`` (2-core CPU, float32, 2026-12-15):
+
+    1. the active neck fitted to the NBDL 8 g / 12 g calibration runs (14 fitted, 6 held out;
+       the 15 g runs are never used): ``mjx-rider fit --method cmaes`` (12 x 25) of the reflex,
+       delay, activation dynamics, co-contraction and passive flexion stiffening within
+       published bounds, strength and passive damping kept at their calibration
+       (``experiments/results/nbdl_fit/cpu_cmaes_12x25_physio/``). Kept from it: activation
+       time constants (11.2 / 88.8 ms), co-contraction, flexion stiffening x 1.29;
+    2. the paper's three PIDs (no delay, the paper's groups only: ``recruit`` 0) tuned on that
+       neck by ``mjx-rider tune --method cmaes --zn-relative --start-from-zn`` (12 x 15) on the
+       sled, circle and 0.4 g braking sled, against Ziegler-Nichols
+       (``experiments/results/nbdl_fit/cpu_tune_paper_12x15_znrel/``), with a 5 ms derivative
+       filter (``tau_d``).
+
+    Rounded to 4 significant digits. The paper's gains are not published;
+    ``experiments/README.md`` compares these with the paper, ZN and the volunteers.
 
     ``overrides`` (field=value) replace fields; concrete values are checked against
     :data:`BOUNDS` (``InputError``), traced ones (inside jit/vmap/grad) are not.

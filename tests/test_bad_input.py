@@ -427,7 +427,9 @@ def test_bounds_edges_are_allowed():
 def test_validate_names_the_source_and_the_batch_entry():
     batch = jax.tree_util.tree_map(lambda x: jnp.stack([x, x, -x]), rp.default_params())
     err = _raises(rp.validate, batch, "sweep.npz")
-    _names(err, "sweep.npz: parameter flexor.kp of parameter set 2 = -5: must be >= 0 (1/rad)")
+    kp = float(rp.default_params().flexor.kp)
+    _names(err, f"sweep.npz: parameter flexor.kp of parameter set 2 = {-kp:g}: must be >= 0 "
+                "(1/rad)")
     _names(_raises(rp.validate, {"delay": 0.0}, "x"), "x", "expected RiderParams")
 
 
