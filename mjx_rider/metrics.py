@@ -144,19 +144,25 @@ def activation_rate(out, w=None) -> jax.Array:
     return jnp.sqrt(ms + 1e-12)  # finite gradient at a constant activation
 
 
+@jax.jit
+def _lowpass(x, alpha):
+    """First-order low-pass of ``x`` (n, c) along axis 0, started at ``x[0]``. Jitted at module
+    level, so the eager summaries of ``mjx-rider simulate`` compile its scan once per shape."""
+
+    def step(lp, xk):
+        lp = lp + alpha * (xk - lp)
+        return lp, lp
+
+    return jax.lax.scan(step, x[0], x)[1]
+
+
 def activation_ripple(out, w=None, tau: float = RIPPLE_TAU) -> jax.Array:
     """RMS over the window of the fast part of the activations: each group and roller-side
     activation minus its first-order low-pass (time constant ``tau`` s, started at the first
     sample), squared and summed over channels. A 10 Hz swing passes almost whole (its low-pass
     keeps ~30 %), a rise over 0.2 s leaves ~``tau`` x its slope for as long as it lasts."""
     a = jnp.concatenate([out.activation, out.activation_side], axis=-1)
-    alpha = rec_dt(out) / (tau + rec_dt(out))
-
-    def step(lp, x):
-        lp = lp + alpha * (x - lp)
-        return lp, lp
-
-    _, lp = jax.lax.scan(step, a[0], a)
+    lp = _lowpass(a, rec_dt(out) / (tau + rec_dt(out)))
     ms = wmean(jnp.sum((a - lp) ** 2, axis=-1), _w(out, w))
     return jnp.sqrt(ms + 1e-12)  # finite gradient at a constant activation
 
