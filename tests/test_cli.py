@@ -259,27 +259,20 @@ def _run_and_interrupt(args, tmp_path, wait_for: str, timeout=240):
     env = {**os.environ, "MJX_RIDER_JAX_CACHE": jax.config.jax_compilation_cache_dir}
     log = tmp_path / "stderr.txt"
     with open(log, "w") as err:
+        # SIGINT back to its default in the child: a suite started in the background
+        # (`cmd &`) hands its children SIGINT ignored, and Python then installs no Ctrl-C
+        # handler (a fresh-clone CI run launched that way failed both tests, 2026-12-15)
         proc = subprocess.Popen([sys.executable, "-m", "tuning.cli", *args], stderr=err,
-                                stdout=subprocess.PIPE, env=env, text=True)
+                                stdout=subprocess.PIPE, env=env, text=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         t0 = time.time()
         while wait_for not in log.read_text():
             if proc.poll() is not None or time.time() - t0 > timeout:
                 proc.kill()
                 raise AssertionError(f"never saw {wait_for!r}: {log.read_text()}")
             time.sleep(0.2)
-        # Ctrl-C, repeated every 2 s until the process ends (60 s at most), as a user would:
-        # in a fresh-clone CI run (2026-12-15) a single SIGINT that landed while XLA compiled
-        # was lost twice (the run went on to the end); a second one is not
-        deadline = time.time() + 60
-        while proc.poll() is None and time.time() < deadline:
-            proc.send_signal(signal.SIGINT)
-            try:
-                proc.wait(timeout=2)
-            except subprocess.TimeoutExpired:
-                pass
-        if proc.poll() is None:
-            proc.kill()
-            raise AssertionError(f"still running 60 s after Ctrl-C: {log.read_text()}")
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=60)
     return proc.returncode, log.read_text()
 
 
