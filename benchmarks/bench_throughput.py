@@ -44,6 +44,7 @@ from mjx_rider import model as M
 from mjx_rider import params as rp
 from mjx_rider import scenarios as sc
 from mjx_rider.batch import make_batch
+from mjx_rider.cli import setup_jax
 
 HERE = Path(__file__).resolve().parent
 
@@ -235,8 +236,7 @@ def main(argv=None) -> int:
     ap.add_argument("--native-batch", type=int, default=256)
     ap.add_argument("--out", default=str(HERE / "results"))
     a = ap.parse_args(argv)
-    jax.config.update("jax_compilation_cache_dir", os.environ.get(
-        "MJX_RIDER_JAX_CACHE", str(Path.home() / ".cache" / "mjx_rider" / "jax")))
+    setup_jax(x64=False)  # the commands' compilation cache ($MJX_RIDER_JAX_CACHE), float32
     model = M.load()
     device = jax.devices()[0]
     scen = sc.sled(model.dt, lead_in=0.2).truncated(0.2 + a.horizon)

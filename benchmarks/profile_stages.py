@@ -25,7 +25,6 @@ from __future__ import annotations
 import argparse
 import datetime
 import importlib.metadata as md
-import os
 import sys
 import time
 from pathlib import Path
@@ -40,6 +39,7 @@ from mjx_rider import model as M
 from mjx_rider import params as rp
 from mjx_rider import plant, rollout
 from mjx_rider import scenarios as sc
+from mjx_rider.cli import setup_jax
 
 HERE = Path(__file__).resolve().parent
 STAGES = ("kinematics", "+tendons", "+mass matrix", "+velocity", "+plant", "full step")
@@ -128,8 +128,7 @@ def main(argv=None) -> int:
                     help="stage indices to time (0-5)")
     ap.add_argument("--out", default=str(HERE / "results"))
     a = ap.parse_args(argv)
-    jax.config.update("jax_compilation_cache_dir", os.environ.get(
-        "MJX_RIDER_JAX_CACHE", str(Path.home() / ".cache" / "mjx_rider" / "jax")))
+    setup_jax(x64=False)  # the commands' compilation cache ($MJX_RIDER_JAX_CACHE), float32
     model = M.load()
     device = jax.devices()[0]
     # the sled's first --steps steps from its onset (the +1.7 g phase: muscles working)
