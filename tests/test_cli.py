@@ -248,8 +248,16 @@ def test_formats_prints_every_input_format(capsys):
     assert "head_roll_deg" in capsys.readouterr().out
 
 
-def _run_and_interrupt(args, tmp_path, wait_for: str, timeout=240):
-    """Start `mjx-rider ARGS` in a subprocess, send SIGINT once stderr shows ``wait_for``."""
+# The child installs Python's own Ctrl-C handler before it runs the CLI: a suite started in the
+# background (`cmd &`, nohup) hands its children SIGINT ignored, and Python then installs none
+# (a fresh-clone CI run launched that way failed both tests, 2026-12-15). A launcher line does
+# it, not ``preexec_fn``: that runs Python between fork and exec in a multithreaded (JAX) parent.
+_LAUNCH = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+           "from tuning.cli import main; sys.exit(main(sys.argv[1:]))")
+
+
+def _run_and_interrupt(args, tmp_path, ready, what: str, timeout=400):
+    """Start `mjx-rider ARGS` in a subprocess; send SIGINT once ``ready(stderr_text)`` holds."""
     import os
     import signal
     import subprocess
@@ -259,38 +267,43 @@ def _run_and_interrupt(args, tmp_path, wait_for: str, timeout=240):
     env = {**os.environ, "MJX_RIDER_JAX_CACHE": jax.config.jax_compilation_cache_dir}
     log = tmp_path / "stderr.txt"
     with open(log, "w") as err:
-        # SIGINT back to its default in the child: a suite started in the background
-        # (`cmd &`) hands its children SIGINT ignored, and Python then installs no Ctrl-C
-        # handler (a fresh-clone CI run launched that way failed both tests, 2026-12-15)
-        proc = subprocess.Popen([sys.executable, "-m", "tuning.cli", *args], stderr=err,
-                                stdout=subprocess.PIPE, env=env, text=True,
-                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
+        proc = subprocess.Popen([sys.executable, "-c", _LAUNCH, *args], stderr=err,
+                                stdout=subprocess.PIPE, env=env, text=True)
         t0 = time.time()
-        while wait_for not in log.read_text():
+        while not ready(log.read_text()):
             if proc.poll() is not None or time.time() - t0 > timeout:
                 proc.kill()
-                raise AssertionError(f"never saw {wait_for!r}: {log.read_text()}")
+                raise AssertionError(f"never saw {what}: {log.read_text()}")
             time.sleep(0.2)
         proc.send_signal(signal.SIGINT)
-        proc.wait(timeout=60)
+        try:
+            proc.wait(timeout=120)
+        except subprocess.TimeoutExpired as exc:
+            proc.kill()
+            raise AssertionError(f"still running 120 s after SIGINT: {log.read_text()}") from exc
     return proc.returncode, log.read_text()
 
 
 def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     out = tmp_path / "sim"
     rc, err = _run_and_interrupt(["simulate", "--scenario", "sled", "--out", str(out)],
-                                 tmp_path, "compiling")
+                                 tmp_path, lambda text: "compiling" in text, "'compiling'")
     assert rc == 130, err
     assert "Traceback" not in err and "mjx-rider: interrupted" in err
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
 def test_ctrl_c_during_tune_says_how_to_resume(tmp_path):
+    # interrupted between generations (after the first checkpoint), not in XLA's compile of the
+    # first one, which on a loaded 2-core CI machine outlasted a 60 s wait (2026-12-15)
     out = tmp_path / "tune"
     args = ["tune", "--method", "cmaes", "--scenarios", "braking_0.4g", "--duration", "1.2",
             "--zn", "experiments/results/tune_vs_zn/zn.json", "--popsize", "4",
-            "--generations", "50", "--no-progress", "--out", str(out)]
-    rc, err = _run_and_interrupt(args, tmp_path, "tune (cmaes)")
+            "--generations", "100000", "--no-progress", "--out", str(out)]
+    rc, err = _run_and_interrupt(args, tmp_path, lambda _: any(out.rglob("ckpt_*.json")),
+                                 "a first checkpoint")
     assert rc == 130, err
     assert "Traceback" not in err
     assert "--resume" in err and str(out) in err
+    # Ctrl-C loses no work: the folder holds a checkpoint to resume from
+    assert any(out.rglob("ckpt_*.json")), sorted(str(p) for p in out.rglob("*"))
