@@ -23,6 +23,7 @@ Native MuJoCo + SciPy (seconds). Prints Markdown tables and writes ``strength.js
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -67,10 +68,13 @@ def calibrate(m, meta, mode="within", z_max=0.9):
     return sc, best.fun
 
 
-def sled_demand(m, meta, geo, accel_g=1.7):
-    """Generalised force of the 1.7 g sled on the neck dofs + its moment about C7-T1."""
+def sled_demand(m, meta, geo, accel_g=1.7, lateral_g=0.0):
+    """Generalised force of a steady vehicle acceleration (``accel_g`` forward, ``lateral_g``
+    to the left, in g) with gravity on the neck dofs, and its moment about C7-T1."""
     m2 = mujoco.MjModel.from_xml_path(meta["_path"])
-    m2.opt.gravity[:] = [-accel_g * G, 0.0, -G]  # forward acceleration = backward inertial load
+    # the vehicle's acceleration is an inertial load the other way: forward -> backward, a
+    # left turn's centripetal acceleration -> to the right (-y)
+    m2.opt.gravity[:] = [-accel_g * G, -lateral_g * G, -G]
     d2 = mujoco.MjData(m2)
     mujoco.mj_forward(m2, d2)
     tau = -np.array(d2.qfrc_bias)[geo.dof_idx]  # load on the neck dofs (N m)
@@ -90,11 +94,14 @@ def sled_demand(m, meta, geo, accel_g=1.7):
     return tau, mom
 
 
-def flexor_need(geo, tau, groups=("flexor",), uniform=False):
-    """Largest activation needed to balance ``tau`` (muscles of ``groups`` only), or per-joint
+def flexor_need(geo, tau, groups=("flexor",), uniform=False, sel=None, rows=None):
+    """Largest activation needed to balance ``tau`` (muscles of ``groups`` only, or those of the
+    mask ``sel``; on every dof, or only on the dof indices ``rows``), or per-joint
     uniform-activation ratios."""
-    sel = np.isin(geo.groups, groups)
+    sel = np.isin(geo.groups, groups) if sel is None else np.asarray(sel, bool)
     Gm = -(geo.arms * geo.fmax[:, None]).T  # (ndof, nmus)
+    if rows is not None:
+        Gm, tau = Gm[rows], np.asarray(tau)[rows]
     if uniform:
         cap = Gm[:, sel].sum(axis=1)
         return {
@@ -106,7 +113,7 @@ def flexor_need(geo, tau, groups=("flexor",), uniform=False):
     # variables: a (n), t; minimise t; G a = -tau; 0 <= a_i <= t (sel), a_i = 0 (others)
     c = np.zeros(n + 1)
     c[-1] = 1.0
-    A_eq = np.hstack([Gm, np.zeros((len(geo.dofs), 1))])
+    A_eq = np.hstack([Gm, np.zeros((len(Gm), 1))])
     A_ub = np.zeros((int(sel.sum()), n + 1))
     for r, i in enumerate(np.where(sel)[0]):
         A_ub[r, i] = 1.0
@@ -214,6 +221,50 @@ def sled_section(m, meta, geo, sc: dict) -> tuple[list[str], dict]:
     return md, sled
 
 
+def circle_section(m, meta, geo, sc: dict, lateral_g=0.8) -> tuple[list[str], dict]:
+    """The 0.8 g circle's static demand on the left rollers (the roll PID's muscles that pull a
+    head rolled to the right back: ``mjx_rider.model`` channel ``roll_left``)."""
+    tau, mom = sled_demand(m, meta, geo, accel_g=0.0, lateral_g=lateral_g)
+    side_l = np.array([x["side"] == "L" for x in meta["muscles"]])
+    rollers = np.isin(geo.groups, ("roll_flex", "roll_ext")) & side_l
+    # the group scales of the calibration (strength in mjx_rider.params: default_params)
+    scale = np.array([sc.get(g, 1.0) for g in geo.groups])
+    geo_s = dataclasses.replace(geo, fmax=geo.fmax * scale)
+    need_lp = flexor_need(geo_s, tau, sel=rollers)
+    roll_rows = [i for i, k in enumerate(geo.dofs) if k.endswith("_roll")]
+    need_roll = flexor_need(geo_s, tau, sel=rollers, rows=roll_rows)
+    need_uni = flexor_need(geo_s, tau, uniform=True, sel=rollers)
+    need_all = flexor_need(geo_s, tau, sel=np.ones(len(geo.names), bool))
+    md = [
+        "",
+        f"## {lateral_g:g} g circle to the left, upright (static)",
+        "",
+        "- load on the neck dofs (N m, + roll to the right): "
+        + ", ".join(f"{k} {v:+.2f}" for k, v in zip(geo.dofs, tau)),
+        f"- moment of head + neck weight and inertia about C7-T1: {mom[0]:+.1f} N m (lateral); "
+        f"Fice lateral strength 32 +- 9 N m -> {abs(mom[0]) / 32:.0%} of the mean",
+        f"- left rollers alone (the roll PID's `roll_left` muscles, {int(rollers.sum())} "
+        f"elements, calibrated scales), best individual activations: max activation "
+        f"{need_lp:.2f} on every neck dof (nan: they cannot balance it, whatever the "
+        f"activation), {need_roll:.2f} on the roll dofs alone "
+        f"({', '.join(geo.dofs[i] for i in roll_rows)})",
+        "- left rollers at one uniform activation per joint: "
+        + ", ".join(f"{k} {v:.2f}" for k, v in need_uni.items()),
+        f"- all muscles, best activations: max activation {need_all:.2f}",
+    ]
+    out = {
+        "lateral_g": lateral_g,
+        "tau": dict(zip(geo.dofs, tau.tolist())),
+        "moment_c7t1": mom.tolist(),
+        "left_rollers_lp_max_activation": need_lp,
+        "left_rollers_lp_max_activation_roll_dofs": need_roll,
+        "left_rollers_uniform": need_uni,
+        "all_muscles_lp_max_activation": need_all,
+        "left_roller_elements": int(rollers.sum()),
+    }
+    return md, out
+
+
 def main(argv=None):
     args = _parse(argv)
     m = mujoco.MjModel.from_xml_path(str(args.model))
@@ -224,6 +275,8 @@ def main(argv=None):
     md = strength_markdown(T)
     md_sled, sled = sled_section(m, meta, geo, T["sc"])
     md += md_sled
+    md_circle, circle = circle_section(m, meta, geo, T["sc"])
+    md += md_circle
     text = "\n".join(md)
     print(text)
     args.out.mkdir(parents=True, exist_ok=True)
@@ -246,6 +299,7 @@ def main(argv=None):
             r: {k: v[k] for k in ("directions", "principal")} for r, v in T["tf"].items()
         },
         "sled_1p7g": sled,
+        "circle_0p8g": circle,
     }
     (args.out / "strength.json").write_text(json.dumps(out, indent=1) + "\n")
 

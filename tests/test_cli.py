@@ -191,10 +191,11 @@ def test_tune_cmaes_end_to_end_against_direct_rollouts(tmp_path):
     m = load()
     s = sc.get("braking_0.4g", m.dt).truncated(1.3)
     settings = rollout.Settings(record_every=10)
-    f = jax.jit(rollout.make_rollout(m, settings))
+    ro, mx = rollout.make_rollout(m, settings), rollout.put_model(m)
+    f = jax.jit(lambda p, d: ro(mx, p, d))  # the model closed over: far faster runs on CPU
     obj = Objective({"upright_rms": 1.0, "effort": 0.1, "activation_rate": 0.1}, t_from=0.0)
     for key, d in (("zn", zn["params"]), ("ours", result["params"])):
-        r = f(rollout.put_model(m), rp.from_dict(d), s.drive())
+        r = f(rp.from_dict(d), s.drive())
         want = float(obj(r.out, r.status, t_offset=s.t[0], smooth=False))
         assert comp["scenarios"]["braking_0.4g"][key]["objective"] == pytest.approx(want, rel=1e-6)
     assert cli.main([*args, "--resume"]) == 0  # a finished run resumes to the same result

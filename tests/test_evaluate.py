@@ -115,8 +115,10 @@ def chunked(evaluator, params_list):
 def loop_reference(model, scenarios, objective, params_list):
     """Single rollouts one by one. The shorter scenario is run on its padded drive (one compiled
     shape); by causality its first steps are the unpadded scenario's."""
-    f = jax.jit(rollout.make_rollout(model, SETTINGS))
-    mx = rollout.put_model(model)
+    ro, mx = rollout.make_rollout(model, SETTINGS), rollout.put_model(model)
+    # the model closed over (compile-time constants): its six 0.3 s runs take ~2 s on 2 CPU
+    # cores instead of ~55 s with the model as an argument
+    f = jax.jit(lambda p, d: ro(mx, p, d))
     steps = max(s.steps for s in scenarios)
     per = np.zeros((len(params_list), len(scenarios)))
     status = np.zeros_like(per, dtype=int)
@@ -124,7 +126,7 @@ def loop_reference(model, scenarios, objective, params_list):
     heads = {}
     for i, p in enumerate(params_list):
         for m, s in enumerate(scenarios):
-            r = f(mx, p, s.padded(steps).drive())
+            r = f(p, s.padded(steps).drive())
             n_rec = s.steps // SETTINGS.record_every
             out = jax.tree_util.tree_map(lambda x, n=n_rec: x[:n], r.out)
             st = int(r.status) if int(r.fail_step) < s.steps else 0

@@ -3,7 +3,8 @@
 ``golden.json`` was recorded before the batch-layer / metrics refactor; a refactor must give the
 same numbers to floating-point tolerance (float64 on the CPU: 1e-9 relative). A change that is
 meant to change the physics re-records it (``python tests/golden/cases.py --write``) and says
-so in its commit. ~2-3 min on 2 cores with a cold compilation cache.
+so in its commit. ~2-3 min on 2 cores with a cold compilation cache (the tune case under
+``-m slow``).
 """
 
 from __future__ import annotations
@@ -19,8 +20,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent / "golden"))
 import cases
 
 RTOL, ATOL = 1e-9, 1e-9
-
-
 
 
 def _compare(got, want, where=""):
@@ -39,7 +38,13 @@ def _compare(got, want, where=""):
                                    atol=ATOL, err_msg=where)
 
 
-@pytest.mark.parametrize("case", list(cases.CASES))
+# the tune case (45 s on 2 cores, cold cache) runs with ``-m slow``: ``tune`` is also run end to
+# end by tests/test_cli.py (its outputs and the Ctrl-C resume); simulate and fit stay default
+SLOW_CASES = {"tune"}
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c in SLOW_CASES
+                                  else c for c in cases.CASES])
 def test_recorded_run_reproduces(case, tmp_path):
     want = json.loads(cases.GOLDEN.read_text())[case]
     got = json.loads(json.dumps(cases.CASES[case](tmp_path)))

@@ -107,6 +107,10 @@ def test_stack_pads_nothing_here(setup):
             np.testing.assert_array_equal(np.asarray(x), np.asarray(y))
 
 
+# The grid's two compiles cost ~57 s on 2 cores with a cold cache, so these two run with
+# ``-m slow``; the default suite checks the same at the evaluator (tests/test_evaluate.py:
+# vmap-ed chunks equal a loop of single rollouts to 1e-9, a failed world is inf only there).
+@pytest.mark.slow
 def test_vmap_equals_loop(grid):
     ps, res, loop = grid
     assert res.status.shape == (3, 2)
@@ -127,6 +131,7 @@ def test_vmap_equals_loop(grid):
     assert np.all(np.asarray(res.status) == 0)
 
 
+@pytest.mark.slow
 def test_bad_world_does_not_poison_batch(setup, grid):
     scs, drives, _, batched = setup
     ps, res, _ = grid

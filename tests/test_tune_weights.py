@@ -15,6 +15,7 @@ from tuning.objectives import Objective
 from tuning.tune import zn_weights
 
 
+@pytest.mark.slow  # two compiles of the full model, ~63 s on 2 cores with a cold cache
 def test_zn_weights_are_inverse_objectives():
     m = load()
     scens = [sc.get("braking_0.4g", m.dt).truncated(1.1), sc.get("circle", m.dt).truncated(1.1)]
@@ -22,10 +23,11 @@ def test_zn_weights_are_inverse_objectives():
     settings = rollout.Settings(record_every=10)
     p = rp.default_params(extensor=rp.PID(0.5, 0.8, 0.03))
     w = zn_weights(m, scens, obj, settings, p)
-    f = jax.jit(rollout.make_rollout(m, settings))
+    ro, mx = rollout.make_rollout(m, settings), rollout.put_model(m)
+    f = jax.jit(lambda p, d: ro(mx, p, d))  # the model closed over: far faster runs on CPU
     j = []
     for s in scens:
-        r = f(rollout.put_model(m), p, s.drive())
+        r = f(p, s.drive())
         j.append(float(obj(r.out, r.status, t_offset=s.t[0], smooth=False)))
     j = np.asarray(j)
     assert np.all(j > 0) and j[0] != pytest.approx(j[1], rel=0.05)  # distinct: a real check
