@@ -70,7 +70,7 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--scenario", default="sled", help="paper scenario (default: %(default)s)")
     ap.add_argument("--duration", type=float, default=1.2,
-                    help="simulated seconds from the start, lead-in included (default: %(default)s)")
+                    help="simulated seconds, lead-in included (default: %(default)s)")
     ap.add_argument("--top", type=int, default=25, help="primitives listed (default: %(default)s)")
     a = ap.parse_args(argv)
     m = M.load()
