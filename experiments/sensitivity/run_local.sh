@@ -8,8 +8,9 @@
 #     the head flexion peak.
 # The paper scenarios run their first PAPER_DURATION s (default 3.5: the 1 s lead-in, then the
 # whole 0.4 g braking sled and the circle's first 2.5 s, whose last 0.5 s is its steady roll):
-# forward mode with 18 tangents over the whole 9 s circle did not finish in 35 min on 2 cores,
-# and over these 3.5 s not in 31 min either (2026-12-15): on a CPU, run the parts one by one.
+# forward mode with 18 tangents over the whole 9 s circle did not finish in 35 min on 2 cores
+# shared with a fit, and over these 3.5 s not in 31 min shared with that first run, which had
+# not stopped on SIGTERM (2026-12-15): on a CPU, run the parts one by one, machine to itself.
 #   bash experiments/sensitivity/run_local.sh OUT_DIR [FIT_RESULT.json]
 set -eu
 out=${1:?usage: run_local.sh OUT_DIR [FIT_RESULT.json]}
