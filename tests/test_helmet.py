@@ -289,6 +289,9 @@ def test_passive_rollout_matches_rider_helmet_xml(run, hmodel, scenario, xml_hel
     np.testing.assert_allclose(got.out.vehicle_error, want.out.vehicle_error, rtol=0, atol=1e-12)
 
 
+# ~38 s on 2 cores (two rollout compiles): -m slow; the default suite keeps the model- and
+# plant-level check (test_helmet_mass_zero_leaves_the_model_and_plant_unchanged)
+@pytest.mark.slow
 def test_helmet_mass_zero_is_the_rollout_without_helmet_code(run, model, scenario, monkeypatch):
     """Default parameters (helmet_mass 0) through the rollout give the same bits as the rollout
     with the helmet code patched out (today's path before the feature: the MJCF's head, the
