@@ -1,7 +1,7 @@
 """What one rider rollout asks of XLA: its loops (kind, trip count, body size) and its most
 frequent primitives, from the jaxpr (no compile, no device: seconds on any machine).
 
-    python benchmarks/jaxpr_census.py [--scenario sled] [--duration 0.1] [--top 25]
+    python benchmarks/jaxpr_census.py [--scenario sled] [--duration 1.2] [--top 25]
 
 A host-synchronised loop inside the step (a ``while`` with a data-dependent trip count, run once
 per step on a GPU) would show here as a ``while`` under the step's ``scan``; a step whose body is

@@ -3,6 +3,9 @@
 * :func:`strong` makes every leaf of a parameter pytree a strongly-typed float64 array, so that
   parameter sets built differently (``default_params()`` has weakly-typed leaves, overrides are
   strong) hit the SAME jit cache entry instead of recompiling the rollout (~20 s each on 2 cores).
+* :func:`jit_rollout`: one world's jitted rollout with the model closed over (compile-time
+  constants: on a CPU far faster runs than with the model as an argument), the independent
+  reference the batch-layer tests compare against.
 * :func:`moment_arms` / :func:`isometric_moments`: static muscle geometry from native MuJoCo.
 """
 
@@ -14,6 +17,14 @@ import mujoco
 import numpy as np
 
 from mjx_rider.model import NECK_DOFS, RiderModel
+
+
+def jit_rollout(model: RiderModel, settings):
+    """``(params, drive) -> rollout.Result`` of one world, jitted, ``model`` closed over."""
+    from mjx_rider import rollout
+
+    ro, mx = rollout.make_rollout(model, settings), rollout.put_model(model)
+    return jax.jit(lambda p, d: ro(mx, p, d))
 
 
 def strong(tree):

@@ -162,6 +162,8 @@ def test_tune_cmaes_end_to_end_against_direct_rollouts(tmp_path):
     the comparison's objectives equal the objective of plain single rollouts of the reported
     ZN and tuned parameters, and the ZN gains follow the classic rule from the reported Ku/Tu.
     ~5-10 min on 2 CPU cores (the evaluator passes the model as an argument: slow on CPU)."""
+    from _helpers import jit_rollout
+
     from mjx_rider import params as rp
     from mjx_rider import rollout
     from mjx_rider import scenarios as sc
@@ -191,8 +193,7 @@ def test_tune_cmaes_end_to_end_against_direct_rollouts(tmp_path):
     m = load()
     s = sc.get("braking_0.4g", m.dt).truncated(1.3)
     settings = rollout.Settings(record_every=10)
-    ro, mx = rollout.make_rollout(m, settings), rollout.put_model(m)
-    f = jax.jit(lambda p, d: ro(mx, p, d))  # the model closed over: far faster runs on CPU
+    f = jit_rollout(m, settings)
     obj = Objective({"upright_rms": 1.0, "effort": 0.1, "activation_rate": 0.1}, t_from=0.0)
     for key, d in (("zn", zn["params"]), ("ours", result["params"])):
         r = f(rp.from_dict(d), s.drive())

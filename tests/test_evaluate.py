@@ -14,6 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _helpers import jit_rollout
 
 from mjx_rider import model as M
 from mjx_rider import params as rp
@@ -115,10 +116,9 @@ def chunked(evaluator, params_list):
 def loop_reference(model, scenarios, objective, params_list):
     """Single rollouts one by one. The shorter scenario is run on its padded drive (one compiled
     shape); by causality its first steps are the unpadded scenario's."""
-    ro, mx = rollout.make_rollout(model, SETTINGS), rollout.put_model(model)
-    # the model closed over (compile-time constants): its six 0.3 s runs take ~2 s on 2 CPU
-    # cores instead of ~55 s with the model as an argument
-    f = jax.jit(lambda p, d: ro(mx, p, d))
+    # the model closed over: its six 0.3 s runs take ~2 s on 2 CPU cores instead of ~55 s
+    # with the model as an argument
+    f = jit_rollout(model, SETTINGS)
     steps = max(s.steps for s in scenarios)
     per = np.zeros((len(params_list), len(scenarios)))
     status = np.zeros_like(per, dtype=int)

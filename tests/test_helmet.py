@@ -29,7 +29,7 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 import pytest
-from _helpers import strong
+from _helpers import jit_rollout, strong
 from mujoco import mjx
 
 from mjx_rider import batch, helmet, plant, rollout
@@ -74,14 +74,9 @@ def scenario(model):
     return sc.sled(model.dt, lead_in=0.1, accel_g=-0.5).truncated(0.4)
 
 
-def _jit_rollout(m):
-    ro, mx = rollout.make_rollout(m, CFG), rollout.put_model(m)
-    return jax.jit(lambda p, d: ro(mx, p, d))
-
-
 @pytest.fixture(scope="module")
 def run(model):
-    return _jit_rollout(model)
+    return jit_rollout(model, CFG)
 
 
 @pytest.fixture(scope="module")
@@ -277,7 +272,7 @@ def test_passive_rollout_matches_rider_helmet_xml(run, hmodel, scenario, xml_hel
     mass, off, _ = xml_helmet
     drive = scenario.drive()
     got = run(strong(rp.passive_params(helmet_mass=mass, helmet_com=off)), drive)
-    want = _jit_rollout(hmodel)(strong(rp.passive_params()), drive)
+    want = jit_rollout(hmodel, CFG)(strong(rp.passive_params()), drive)
     assert rollout.status_names(got.status) == rollout.status_names(want.status) == ["ok"]
     pitch, pitch_xml = np.asarray(got.out.head)[:, 0], np.asarray(want.out.head)[:, 0]
     assert np.ptp(pitch_xml) > 5.0  # the pulse moves the head
@@ -301,7 +296,7 @@ def test_helmet_mass_zero_is_the_rollout_without_helmet_code(run, model, scenari
     got = run(p, drive)
     monkeypatch.setattr(helmet, "apply", lambda mx, hf, mass, com: mx)
     monkeypatch.setattr(plant, "carried_inertia", lambda st, p: (st.veh_mass, st.t1_inertia))
-    want = _jit_rollout(model)(p, drive)
+    want = jit_rollout(model, CFG)(p, drive)
     for name, a, b in zip(got.out._fields, got.out, want.out, strict=True):
         assert np.array_equal(np.asarray(a), np.asarray(b)), name
     assert np.array_equal(got.status, want.status)

@@ -2,9 +2,9 @@
 rollouts of the same parameters (``rollout.make_rollout`` + ``Objective``, not the evaluator),
 and the comparison's Markdown says how the scenarios were weighted."""
 
-import jax
 import numpy as np
 import pytest
+from _helpers import jit_rollout
 
 from mjx_rider import params as rp
 from mjx_rider import rollout
@@ -23,8 +23,7 @@ def test_zn_weights_are_inverse_objectives():
     settings = rollout.Settings(record_every=10)
     p = rp.default_params(extensor=rp.PID(0.5, 0.8, 0.03))
     w = zn_weights(m, scens, obj, settings, p)
-    ro, mx = rollout.make_rollout(m, settings), rollout.put_model(m)
-    f = jax.jit(lambda p, d: ro(mx, p, d))  # the model closed over: far faster runs on CPU
+    f = jit_rollout(m, settings)
     j = []
     for s in scens:
         r = f(p, s.drive())
