@@ -5,7 +5,8 @@ The ``mjx-rider`` entry point (``tuning.cli.main``) composes these with the tuni
 this module imports nothing from ``tuning``. Shared behaviour (:func:`run_command`): bad input
 ends with one line ``mjx-rider: error: ...`` naming the file/field/value and exit code 2;
 Ctrl-C (or SIGTERM) stops cleanly with exit code 130 and, for a resumable command, the line to
-resume it; JSON results go to stdout, progress and logs to stderr.
+resume it, also inside a long compiled call (:class:`StopWatchdog`: a hard stop after a grace
+period); JSON results go to stdout, progress and logs to stderr.
 """
 
 from __future__ import annotations
@@ -245,6 +246,72 @@ def _interrupt(signum, frame):  # SIGTERM -> the same clean stop as Ctrl-C
     raise KeyboardInterrupt
 
 
+STOP_GRACE_ENV = "MJX_RIDER_STOP_GRACE"
+
+
+class StopWatchdog:
+    """Makes Ctrl-C / SIGTERM stop a process that is inside a long compiled call.
+
+    Python runs a signal handler only between bytecodes, so a signal that arrives while XLA
+    compiles or runs (a one-call ``jacfwd``, a long batch) waits until that call returns: a
+    sensitivity run sent SIGTERM ran on for over an hour (2026-12-15). A thread learns of the
+    signal at the C level (:func:`signal.set_wakeup_fd`); if the process has not stopped cleanly
+    ``grace`` seconds later (``$MJX_RIDER_STOP_GRACE``, default 10), or at a second signal, it
+    prints ``message`` and exits at once with code 130 (``os._exit``). The commands write their
+    files and checkpoints atomically (a temporary file, then a rename), so a hard stop loses at
+    most the generation or chunk in flight. Use as a context manager, from the main thread.
+    """
+
+    def __init__(self, message: str, grace: float | None = None):
+        self.message = message
+        self.grace = float(os.environ.get(STOP_GRACE_ENV, 10.0) if grace is None else grace)
+        self._old_fd = None
+
+    def __enter__(self):
+        import threading
+
+        self._r, self._w = os.pipe()
+        os.set_blocking(self._w, False)
+        self._old_fd = signal.set_wakeup_fd(self._w, warn_on_full_buffer=False)
+        self._thread = threading.Thread(target=self._watch, name="mjx-rider-stop", daemon=True)
+        self._thread.start()
+        return self
+
+    STOPS = (signal.SIGINT, signal.SIGTERM)
+
+    def _watch(self) -> None:
+        import select
+        import time
+
+        while True:  # the wakeup fd carries every caught signal's number: wait for a stop
+            b = os.read(self._r, 1)
+            if not b:  # EOF: the command ended
+                return
+            if b[0] in self.STOPS:
+                break
+        end = time.monotonic() + self.grace
+        while (left := end - time.monotonic()) > 0:
+            if select.select([self._r], [], [], left)[0]:
+                b = os.read(self._r, 1)
+                if not b:
+                    return  # ended within the grace period
+                if b[0] in self.STOPS:
+                    break  # a second Ctrl-C: stop now
+        sys.stderr.write(
+            f"{self.message} (stopped inside a compiled call, which does not "
+            f"return to Python before it ends)\n"
+        )
+        sys.stderr.flush()
+        os._exit(130)
+
+    def __exit__(self, *exc):
+        signal.set_wakeup_fd(self._old_fd if self._old_fd is not None else -1)
+        os.close(self._w)  # the watcher reads EOF and returns
+        self._thread.join(timeout=1.0)
+        os.close(self._r)
+        return False
+
+
 def run_command(parser: argparse.ArgumentParser, argv: list[str] | None = None) -> int:
     """Parse ``argv``, run the chosen subcommand, turn input errors and interrupts into one
     line on stderr and an exit code (0 ok, 2 bad input, 130 interrupted)."""
@@ -254,19 +321,20 @@ def run_command(parser: argparse.ArgumentParser, argv: list[str] | None = None) 
     a = parser.parse_args(argv)
     setup_jax(a.x64)
     old = signal.signal(signal.SIGTERM, _interrupt)
+    if getattr(a, "resumable", False):
+        msg = (
+            f"{PROG}: interrupted; the run in {a.out} is checkpointed, continue it with:\n  "
+            + _resume_line(argv)
+        )
+    else:
+        msg = f"{PROG}: interrupted; nothing was written"
     try:
-        return a.func(a)
+        with StopWatchdog(msg):
+            return a.func(a)
     except InputError as e:
         print(f"{PROG}: error: {e}", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
-        msg = f"{PROG}: interrupted"
-        if getattr(a, "resumable", False):
-            msg += f"; the run in {a.out} is checkpointed, continue it with:\n  " + _resume_line(
-                argv
-            )
-        else:
-            msg += "; nothing was written"
         print(msg, file=sys.stderr)
         return 130
     finally:

@@ -295,6 +295,61 @@ def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     assert not out.exists() and not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
 
 
+# A command stuck in one long compiled call: a 2e9-trip XLA loop (tens of seconds on a CPU core),
+# run by run_command as a subcommand would be, its "running" line printed just before the call.
+_LONG_CALL = """
+import argparse, sys
+import jax, jax.numpy as jnp
+from mjx_rider.cli import run_command
+def long_call(a):
+    f = jax.jit(lambda x: jax.lax.fori_loop(0, 2_000_000_000, lambda i, y: jnp.sin(y) + 1e-3, x))
+    c = f.lower(jnp.float32(1.0)).compile()
+    print("running", file=sys.stderr, flush=True)
+    c(jnp.float32(1.0)).block_until_ready()
+    print("the call returned", file=sys.stderr, flush=True)
+    return 0
+ap = argparse.ArgumentParser()
+ap.add_argument("--x64", action="store_true")
+ap.set_defaults(func=long_call)
+sys.exit(run_command(ap, []))
+"""
+
+
+def test_sigterm_inside_a_long_compiled_call_stops_after_the_grace(tmp_path):
+    """Python would run the SIGTERM handler only when XLA returns; the watchdog stops the
+    process after its grace period (1 s here) with the clean path's message and code."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    env = {**os.environ, "MJX_RIDER_JAX_CACHE": jax.config.jax_compilation_cache_dir,
+           "MJX_RIDER_STOP_GRACE": "1"}
+    log = tmp_path / "stderr.txt"
+    with open(log, "w") as err:
+        proc = subprocess.Popen([sys.executable, "-c", _LONG_CALL], stderr=err, env=env)
+        t0 = time.time()
+        while "running" not in log.read_text():
+            assert proc.poll() is None and time.time() - t0 < 120, log.read_text()
+            time.sleep(0.1)
+        time.sleep(0.5)  # inside the call
+        t_sig = time.time()
+        proc.send_signal(signal.SIGTERM)
+        try:
+            proc.wait(timeout=60)
+        except subprocess.TimeoutExpired as exc:
+            proc.kill()
+            raise AssertionError(f"still running 60 s after SIGTERM: {log.read_text()}") from exc
+        waited = time.time() - t_sig
+    text = log.read_text()
+    assert proc.returncode == 130, text
+    assert "the call returned" not in text, text  # the loop itself would have run on
+    assert "mjx-rider: interrupted; nothing was written" in text
+    assert "stopped inside a compiled call" in text
+    assert 0.9 < waited < 15, waited  # the grace, then at once
+
+
 def test_ctrl_c_during_tune_says_how_to_resume(tmp_path):
     # interrupted between generations (after the first checkpoint), not in XLA's compile of the
     # first one, which on a loaded 2-core CI machine outlasted a 60 s wait (2026-12-15)

@@ -283,7 +283,7 @@ def test_loss_fn_single_value_and_gradient(model, scenarios, objective, params_l
     (v, aux), g = jax.value_and_grad(f, has_aux=True)(z_ok)
     assert np.isfinite(float(v)) and np.all(np.isfinite(np.asarray(g)))
     assert np.all(np.asarray(aux.status) == 0)
-    z_bad = spec.from_params(spec.base._replace(strength=jnp.asarray(1e6)))
+    z_bad = spec.from_params(spec.base._replace(strength=jnp.full(5, 1e6)))
     (v, aux), g = jax.value_and_grad(f, has_aux=True)(z_bad)
     assert np.isinf(float(v)) and np.isinf(float(aux.value))
     assert np.all(np.isfinite(np.asarray(g)))
@@ -301,7 +301,7 @@ def test_value_and_grad_batch_equals_one_set_at_a_time(model, scenarios, objecti
     )
     ev = make_evaluator(model, short, objective, SETTINGS)
     zs = np.stack([np.asarray(spec.from_params(spec.base)),
-                   np.asarray(spec.from_params(spec.base._replace(strength=jnp.asarray(1e6))))])
+                   np.asarray(spec.from_params(spec.base._replace(strength=jnp.full(5, 1e6))))])
     values, grads, aux = ev.value_and_grad_batch(spec)(zs)
     assert np.asarray(aux.status).tolist() == [[0, 0], [1, 1]] or np.asarray(aux.status)[1].any()
     single = jax.value_and_grad(ev.loss_fn_single(spec))
