@@ -69,6 +69,10 @@ __all__ = [
 # and axial rotation: the smallest change (sum ln(s)^2) with every direction within 0.8 SD,
 # rounded (experiments/strength_calibration.py; table in models/README.md).
 CALIBRATED_STRENGTH = (0.95, 0.99, 0.98, 1.0, 0.9)
+# The force-velocity curve's two constants, MuJoCo's <muscle> defaults (muscle.NECK_HILL): the
+# values the strength calibration (isometric, so unaffected) and the NBDL fit of issue 10 used.
+MUSCLE_VMAX = 1.5
+MUSCLE_FVMAX = 1.2
 
 
 class PID(NamedTuple):
@@ -105,6 +109,10 @@ class RiderParams(NamedTuple):
     # use trapezius/levator on both sides.
     helmet_mass: jax.Array  # kg, a helmet rigid on the head (0: none; mjx_rider.helmet)
     helmet_com: jax.Array  # (3,) m, its centre of mass from the head's, head frame (x, y, z)
+    muscle_vmax: jax.Array  # maximum shortening velocity of every neck muscle, optimal lengths
+    # per second (MuJoCo's default 1.5, which the calibration used; Thelen 2003: 10 for young adults)
+    muscle_fvmax: jax.Array  # eccentric plateau of the force-velocity curve, units of F0
+    # (MuJoCo's default 1.2; Thelen 2003: 1.4; Katz 1939 / Zajac 1989: ~1.8)
 
 
 def _pid(kp, ki, kd) -> PID:
@@ -136,6 +144,8 @@ def _defaults() -> RiderParams:
         recruit=jnp.zeros((2, len(GROUPS))),  # the paper's groups only
         helmet_mass=jnp.asarray(0.0, float),
         helmet_com=jnp.asarray(HELMET_COM, float),
+        muscle_vmax=jnp.asarray(MUSCLE_VMAX, float),
+        muscle_fvmax=jnp.asarray(MUSCLE_FVMAX, float),
     )
 
 

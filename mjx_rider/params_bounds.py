@@ -18,6 +18,7 @@ from mjx_rider.passive import DIRECTIONS as PASSIVE_DIRECTIONS
 MAX_DELAY_S = 0.15  # s, the rollout's delay line (rollout.Settings.max_delay; a test keeps it so)
 MAX_TIME_CONSTANT_S = 1.0  # s, muscles (de)activate in ~10-40 ms (Millard et al. 2013)
 MAX_HELMET_KG = 2.5  # kg, above any motorcycle helmet (~1.3-1.7 kg, SCIENCE.md)
+MAX_MUSCLE_VMAX = 20.0  # optimal lengths / s, twice the fastest published human value (Thelen 2003: 10)
 MAX_HELMET_OFFSET_M = 0.1  # m, per axis: the helmet shell's radius is ~0.15 m
 
 
@@ -121,6 +122,18 @@ BOUNDS: dict[str, Bound] = {
         MAX_HELMET_OFFSET_M,
         "m",
         "the helmet's centre of mass sits within a few cm of the head's",
+    ),
+    "muscle_vmax": Bound(
+        0.5,
+        MAX_MUSCLE_VMAX,
+        "optimal lengths/s",
+        "skeletal muscle shortens at up to ~10 optimal lengths per second (Thelen 2003)",
+    ),
+    "muscle_fvmax": Bound(
+        1.0,
+        2.0,
+        "units of F0",
+        "lengthening muscle holds ~1.4-1.8 F0 (Thelen 2003; Katz 1939): a plateau >= 1",
     ),
 }
 # Labels of the axes of array fields, for names in messages (and tuning.spec's names).

@@ -40,7 +40,7 @@ class PlantConstants(NamedTuple):
     restraint_stiffness: float = 2650.0  # N m/rad, pitch and roll
     restraint_damping: float = 115.0  # N m s/rad
     t1_track_hz: float = 20.0  # PD bandwidth when T1 rotation is prescribed
-    hill: muscle.HillConstants = muscle.NECK_HILL  # the neck's Hill curves (muscle.NECK_HILL)
+    hill: muscle.HillConstants = muscle.NECK_HILL  # Hill curves; vmax, fvmax from RiderParams
 
 
 DEFAULTS = PlantConstants()
@@ -227,7 +227,7 @@ def plant_step(
         st.lopt,
         st.lts,
         st.pennation,
-        pc.hill,
+        pc.hill._replace(vmax=p.muscle_vmax, fvmax=p.muscle_fvmax),
     )
     act = muscle.activation_step(state.act, exc, st.dt, p.tau_act, p.tau_deact)
     qf = passive_forces(st, pc, p, sensors.qpos, sensors.qvel, ref)

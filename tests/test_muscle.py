@@ -80,6 +80,62 @@ def test_force_velocity_matches_mujoco():
     assert ref.min() == 0 and ref.max() == pytest.approx(C.fvmax)  # both flat branches hit
 
 
+@pytest.mark.parametrize("vmax, fvmax", [(10.0, 1.4), (6.0, 1.8)])
+def test_force_velocity_other_constants_match_mujoco(vmax, fvmax):
+    # RiderParams.muscle_vmax / muscle_fvmax: the published ranges (Thelen 2003; Katz 1939)
+    prm = PRM.copy()
+    prm[6], prm[8] = vmax, fvmax
+    vgrid = _dense((-1.0, 0.0, fvmax - 1.0), -2.0, 1.5)
+    ours = np.asarray(force_velocity(jnp.asarray(vgrid), fvmax))
+    ref = np.array([-mujoco.mju_muscleGain(L0, v * L0 * vmax, LENGTHRANGE, 1.0, prm) for v in vgrid])
+    np.testing.assert_allclose(ours, ref, rtol=0, atol=TOL)
+    assert ref.max() == pytest.approx(fvmax)
+
+
+def test_plant_muscles_use_the_params_vmax_and_fvmax(request):
+    """The plant's tendon tensions (plant.plant_step) for a RiderParams with non-default
+    muscle_vmax / muscle_fvmax equal MuJoCo's muscle gain and bias with those constants, muscle
+    by muscle, at lengths and velocities that reach every force-velocity branch."""
+    from mjx_rider import model as M
+    from mjx_rider import params as rp
+    from mjx_rider import plant
+
+    model = M.load()
+    st = plant.structure(model)
+    n = len(model.muscle_names)
+    rng = np.random.default_rng(3)
+    cos_p = np.cos(st.pennation)
+    l_norm = rng.uniform(0.6, 1.5, n)
+    vmax, fvmax = 9.0, 1.6
+    v_norm = rng.uniform(-1.2, 0.9, n)  # shortening past vmax, concentric, eccentric, plateau
+    ten_len = np.zeros(model.mj.ntendon)
+    ten_vel = np.zeros(model.mj.ntendon)
+    ten_len[:n] = st.lts + l_norm * st.lopt * cos_p
+    ten_vel[:n] = v_norm * st.lopt * vmax * cos_p
+    p = rp.default_params(muscle_vmax=vmax, muscle_fvmax=fvmax, feedback=0.0)
+    act = rng.uniform(0.0, 1.0, n)
+    state = plant.plant_init(st, p, jnp.zeros(3), 2, jnp.float64)._replace(act=jnp.asarray(act))
+    sens = plant.Sensors(jnp.eye(3), jnp.asarray(ten_len), jnp.asarray(ten_vel),
+                         jnp.asarray(model.mj.qpos0), jnp.zeros(model.mj.nv))
+    ref = plant.Reference(jnp.zeros(4), jnp.zeros(4), jnp.zeros(4), jnp.zeros(2), jnp.zeros(2),
+                          jnp.asarray(0.0))
+    _, out = jax.jit(lambda p, s: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))(p, state)
+    hill = plant.DEFAULTS.hill
+    prm = np.array([*RANGE, 1.0, 200.0, hill.lmin, hill.lmax, vmax, hill.fpmax, fvmax])
+    f0 = (np.asarray(p.strength) @ st.group_mask) * st.f0
+    ref_f = np.array([
+        f0[i] * cos_p[i] * (
+            -act[i] * mujoco.mju_muscleGain(l_norm[i] * L0, v_norm[i] * L0 * vmax, LENGTHRANGE,
+                                            1.0, prm)
+            - mujoco.mju_muscleBias(l_norm[i] * L0, LENGTHRANGE, 1.0, prm))
+        for i in range(n)])
+    np.testing.assert_allclose(np.asarray(out.tension), ref_f, rtol=1e-9, atol=1e-9)
+    # and the defaults' curve differs there (the parameters reach the muscles)
+    _, out0 = jax.jit(lambda p, s: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))(
+        rp.default_params(feedback=0.0), state)
+    assert np.abs(np.asarray(out0.tension) - ref_f).max() > 1.0
+
+
 def test_passive_force_matches_mujoco():
     lgrid = _dense((1.0, B_KINK, C.lmax), 0.0, 3.0)
     ours = np.asarray(passive_force(jnp.asarray(lgrid), C.lmax, C.fpmax))

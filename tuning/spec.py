@@ -14,7 +14,9 @@ Names are paths into ``RiderParams`` (the fields and shapes are read from ``defa
 * ``"<pid>.<gain>"`` for ``pid`` in flexor, extensor, roll, yaw and ``gain`` in kp, ki, kd;
 * a scalar field: ``"delay"``, ``"tau_act"``, ``"tau_deact"``, ``"passive_k0"``,
   ``"passive_tone"``, ``"passive_damping"``, ``"antiwindup"``, ``"tau_d"``, ``"helmet_mass"``
-  (kg, a helmet on the head: ``mjx_rider.helmet``);
+  (kg, a helmet on the head: ``mjx_rider.helmet``), ``"muscle_vmax"`` and ``"muscle_fvmax"``
+  (every neck muscle's force-velocity curve: maximum shortening velocity in optimal lengths/s,
+  eccentric plateau in F0);
 * one entry of an array field: ``"cocontraction[1]"`` or ``"cocontraction.extensor"`` (groups as
   :data:`mjx_rider.model.GROUPS`; ``strength`` likewise), ``"passive_stiffness.axial"`` or
   ``"passive_rom[2]"`` (directions flexion, extension, lateral, axial), ``"helmet_com.z"`` or
