@@ -6,7 +6,7 @@
 # batches 1 / 4096 / 65536, the 10k x 4 paper-scenario wall time, native MuJoCo beside);
 # otherwise the same world with CUDA command buffers off and the stage profile at batch 1.
 #
-#   bash benchmarks/gpu_first_call.sh OUT_DIR
+#   [BUDGET=540] bash benchmarks/gpu_first_call.sh OUT_DIR     (BUDGET: s for the whole call)
 set -u
 out=${1:?usage: gpu_first_call.sh OUT_DIR}
 mkdir -p "$out/hlo"
@@ -34,7 +34,7 @@ t = [float(m.group(1)) for m in re.finditer(r"200 steps: run 1 ([\d.]+) s", open
 sys.exit(0 if t and t[0] < 0.5 else 1)
 PY
 then
-  left=$((540 - (SECONDS - t0)))
+  left=$((${BUDGET:-540} - (SECONDS - t0)))
   echo "== forward benchmark (limit $left s)"
   timeout -k 5 "$left" "$py" "$here/bench_throughput.py" --batches 1,4096,65536 --grad-batches "" \
     --paper 10000 --out "$out" 2>&1 | grep -v warp
@@ -42,7 +42,7 @@ else
   echo "== one world, CUDA command buffers off"
   XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" timeout -k 5 150 "$py" \
     "$here/one_world_probe.py" --steps 50,200 2>&1 | grep -v warp | tee "$out/probe_nocb.log"
-  left=$((540 - (SECONDS - t0)))
+  left=$((${BUDGET:-540} - (SECONDS - t0)))
   echo "== stage profile, batch 1 (limit $left s)"
   timeout -k 5 "$left" "$py" "$here/profile_stages.py" --batch 1 --steps 100 --out "$out" 2>&1 \
     | grep -v warp
