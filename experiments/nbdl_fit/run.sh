@@ -17,7 +17,8 @@
 #
 # The NBDL 15 g runs are held out for validation and are not read here. Sizes: POP, GENS (fit
 # CMA-ES), STEPS (fit gradient), TPOP, TGENS (tune), LIMIT_<step> (s) per step; QUICK=1 makes a
-# CPU smoke run (2+2 runs, tiny searches). FIT_OBJ, FIT_LEAD_IN (s, default 0.5; 2 lets the
+# CPU smoke run (2+2 runs, tiny searches). FIT_SPEC (default spec_nbdl.json; spec_nbdl_fv.json
+# also frees the muscles' force-velocity curve), FIT_OBJ, FIT_LEAD_IN (s, default 0.5; 2 lets the
 # ripple term see a reflex limit cycle that takes ~1 s to grow), TUNE_FLAGS, OBJ override the
 # losses and options (defaults: the 2026-12-15 runs of experiments/README.md). Each step runs under `timeout`; a step cut off by its
 # limit resumes with the same command (the fits and tunes checkpoint: RESUME=1).
@@ -60,7 +61,7 @@ resume=()
 # lead-in, rated that neck 0.60 ISO at 8 g)
 FIT_OBJ=${FIT_OBJ:-tracking_rms=1,activation_ripple=30}
 fit_args=(--trials "${trials[@]}" --holdout "${HOLDOUT[@]}" --relative-angles
-          --spec "$here/spec_nbdl.json" --lead-in "${FIT_LEAD_IN:-0.5}" --record-every 2 --seed 0
+          --spec "${FIT_SPEC:-$here/spec_nbdl.json}" --lead-in "${FIT_LEAD_IN:-0.5}" --record-every 2 --seed 0
           --no-progress --objective "$FIT_OBJ")
 # each scenario weighed by 1 / ZN's objective and the search started at the ZN gains: the sled,
 # which no gain set can hold (its flexors are too weak: experiments/README.md), would otherwise
