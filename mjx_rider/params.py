@@ -109,10 +109,10 @@ class RiderParams(NamedTuple):
     # use trapezius/levator on both sides.
     helmet_mass: jax.Array  # kg, a helmet rigid on the head (0: none; mjx_rider.helmet)
     helmet_com: jax.Array  # (3,) m, its centre of mass from the head's, head frame (x, y, z)
-    muscle_vmax: jax.Array  # maximum shortening velocity of every neck muscle, optimal lengths
-    # per second (MuJoCo's default 1.5, which the calibration used; Thelen 2003: 10 for young adults)
+    muscle_vmax: jax.Array  # maximum shortening velocity of every neck muscle, optimal
+    # lengths/s (MuJoCo's default 1.5, which the calibration used; Thelen 2003: 10, young adults)
     muscle_fvmax: jax.Array  # eccentric plateau of the force-velocity curve, units of F0
-    # (MuJoCo's default 1.2; Thelen 2003: 1.4; Katz 1939 / Zajac 1989: ~1.8)
+    # (MuJoCo's default 1.2; Thelen 2003: 1.4; Katz 1939: ~1.8)
 
 
 def _pid(kp, ki, kd) -> PID:

@@ -18,7 +18,7 @@ from mjx_rider.passive import DIRECTIONS as PASSIVE_DIRECTIONS
 MAX_DELAY_S = 0.15  # s, the rollout's delay line (rollout.Settings.max_delay; a test keeps it so)
 MAX_TIME_CONSTANT_S = 1.0  # s, muscles (de)activate in ~10-40 ms (Millard et al. 2013)
 MAX_HELMET_KG = 2.5  # kg, above any motorcycle helmet (~1.3-1.7 kg, SCIENCE.md)
-MAX_MUSCLE_VMAX = 20.0  # optimal lengths / s, twice the fastest published human value (Thelen 2003: 10)
+MAX_MUSCLE_VMAX = 20.0  # optimal lengths/s, twice the published human value (Thelen 2003: 10)
 MAX_HELMET_OFFSET_M = 0.1  # m, per axis: the helmet shell's radius is ~0.15 m
 
 

@@ -87,7 +87,9 @@ def test_force_velocity_other_constants_match_mujoco(vmax, fvmax):
     prm[6], prm[8] = vmax, fvmax
     vgrid = _dense((-1.0, 0.0, fvmax - 1.0), -2.0, 1.5)
     ours = np.asarray(force_velocity(jnp.asarray(vgrid), fvmax))
-    ref = np.array([-mujoco.mju_muscleGain(L0, v * L0 * vmax, LENGTHRANGE, 1.0, prm) for v in vgrid])
+    ref = np.array(
+        [-mujoco.mju_muscleGain(L0, v * L0 * vmax, LENGTHRANGE, 1.0, prm) for v in vgrid]
+    )
     np.testing.assert_allclose(ours, ref, rtol=0, atol=TOL)
     assert ref.max() == pytest.approx(fvmax)
 
