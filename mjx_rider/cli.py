@@ -262,10 +262,11 @@ class StopWatchdog:
     most the generation or chunk in flight. Use as a context manager, from the main thread.
     """
 
+    STOPS = (signal.SIGINT, signal.SIGTERM)
+
     def __init__(self, message: str, grace: float | None = None):
         self.message = message
         self.grace = float(os.environ.get(STOP_GRACE_ENV, 10.0) if grace is None else grace)
-        self._old_fd = None
 
     def __enter__(self):
         import threading
@@ -276,8 +277,6 @@ class StopWatchdog:
         self._thread = threading.Thread(target=self._watch, name="mjx-rider-stop", daemon=True)
         self._thread.start()
         return self
-
-    STOPS = (signal.SIGINT, signal.SIGTERM)
 
     def _watch(self) -> None:
         import select
@@ -305,7 +304,7 @@ class StopWatchdog:
         os._exit(130)
 
     def __exit__(self, *exc):
-        signal.set_wakeup_fd(self._old_fd if self._old_fd is not None else -1)
+        signal.set_wakeup_fd(self._old_fd)  # -1 if there was none
         os.close(self._w)  # the watcher reads EOF and returns
         self._thread.join(timeout=1.0)
         os.close(self._r)

@@ -29,6 +29,7 @@ from mjx_rider.csvio import InputError
 from mjx_rider.helmet import DEFAULT_COM as HELMET_COM
 from mjx_rider.jsonio import kind_of, read_json
 from mjx_rider.model import GROUPS
+from mjx_rider.muscle import NECK_HILL
 from mjx_rider.params_bounds import (
     AXIS_LABELS,
     BOUNDS,
@@ -69,10 +70,11 @@ __all__ = [
 # and axial rotation: the smallest change (sum ln(s)^2) with every direction within 0.8 SD,
 # rounded (experiments/strength_calibration.py; table in models/README.md).
 CALIBRATED_STRENGTH = (0.95, 0.99, 0.98, 1.0, 0.9)
-# The force-velocity curve's two constants, MuJoCo's <muscle> defaults (muscle.NECK_HILL): the
-# values the strength calibration (isometric, so unaffected) and the NBDL fit of issue 10 used.
-MUSCLE_VMAX = 1.5
-MUSCLE_FVMAX = 1.2
+# The force-velocity curve's two constants, MuJoCo's <muscle> defaults (muscle.NECK_HILL: 1.5
+# optimal lengths/s, 1.2 F0): the values the strength calibration (isometric, so unaffected) and
+# the NBDL fit of issue 10 used.
+MUSCLE_VMAX = NECK_HILL.vmax
+MUSCLE_FVMAX = NECK_HILL.fvmax
 
 
 class PID(NamedTuple):

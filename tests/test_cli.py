@@ -258,18 +258,23 @@ _LAUNCH = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_
            "from tuning.cli import main; sys.exit(main(sys.argv[1:]))")
 
 
-def _run_and_interrupt(args, tmp_path, ready, what: str, timeout=400):
-    """Start `mjx-rider ARGS` in a subprocess; send SIGINT once ``ready(stderr_text)`` holds."""
+def _run_and_interrupt(args, tmp_path, ready, what: str, timeout=400, *, code=_LAUNCH,
+                       sig=None, env=None, settle=0.0, wait=120):
+    """Start ``python -c CODE ARGS`` (default: `mjx-rider ARGS`) in a subprocess; once
+    ``ready(stderr_text)`` holds, wait ``settle`` s and send ``sig`` (default SIGINT). Returns
+    the exit code, the stderr text and the seconds from the signal to the exit."""
     import os
     import signal
     import subprocess
     import sys
     import time
 
-    env = {**os.environ, "MJX_RIDER_JAX_CACHE": jax.config.jax_compilation_cache_dir}
+    sig = signal.SIGINT if sig is None else sig
+    env = {**os.environ, "MJX_RIDER_JAX_CACHE": jax.config.jax_compilation_cache_dir,
+           **(env or {})}
     log = tmp_path / "stderr.txt"
     with open(log, "w") as err:
-        proc = subprocess.Popen([sys.executable, "-c", _LAUNCH, *args], stderr=err,
+        proc = subprocess.Popen([sys.executable, "-c", code, *args], stderr=err,
                                 stdout=subprocess.PIPE, env=env, text=True)
         t0 = time.time()
         while not ready(log.read_text()):
@@ -277,18 +282,22 @@ def _run_and_interrupt(args, tmp_path, ready, what: str, timeout=400):
                 proc.kill()
                 raise AssertionError(f"never saw {what}: {log.read_text()}")
             time.sleep(0.2)
-        proc.send_signal(signal.SIGINT)
+        time.sleep(settle)
+        t_sig = time.time()
+        proc.send_signal(sig)
         try:
-            proc.wait(timeout=120)
+            proc.wait(timeout=wait)
         except subprocess.TimeoutExpired as exc:
             proc.kill()
-            raise AssertionError(f"still running 120 s after SIGINT: {log.read_text()}") from exc
-    return proc.returncode, log.read_text()
+            msg = f"still running {wait} s after {sig!r}: {log.read_text()}"
+            raise AssertionError(msg) from exc
+        waited = time.time() - t_sig
+    return proc.returncode, log.read_text(), waited
 
 
 def test_ctrl_c_during_simulate_leaves_nothing(tmp_path):
     out = tmp_path / "sim"
-    rc, err = _run_and_interrupt(["simulate", "--scenario", "sled", "--out", str(out)],
+    rc, err, _ = _run_and_interrupt(["simulate", "--scenario", "sled", "--out", str(out)],
                                  tmp_path, lambda text: "compiling" in text, "'compiling'")
     assert rc == 130, err
     assert "Traceback" not in err and "mjx-rider: interrupted" in err
@@ -318,32 +327,12 @@ sys.exit(run_command(ap, []))
 def test_sigterm_inside_a_long_compiled_call_stops_after_the_grace(tmp_path):
     """Python would run the SIGTERM handler only when XLA returns; the watchdog stops the
     process after its grace period (1 s here) with the clean path's message and code."""
-    import os
     import signal
-    import subprocess
-    import sys
-    import time
 
-    env = {**os.environ, "MJX_RIDER_JAX_CACHE": jax.config.jax_compilation_cache_dir,
-           "MJX_RIDER_STOP_GRACE": "1"}
-    log = tmp_path / "stderr.txt"
-    with open(log, "w") as err:
-        proc = subprocess.Popen([sys.executable, "-c", _LONG_CALL], stderr=err, env=env)
-        t0 = time.time()
-        while "running" not in log.read_text():
-            assert proc.poll() is None and time.time() - t0 < 120, log.read_text()
-            time.sleep(0.1)
-        time.sleep(0.5)  # inside the call
-        t_sig = time.time()
-        proc.send_signal(signal.SIGTERM)
-        try:
-            proc.wait(timeout=60)
-        except subprocess.TimeoutExpired as exc:
-            proc.kill()
-            raise AssertionError(f"still running 60 s after SIGTERM: {log.read_text()}") from exc
-        waited = time.time() - t_sig
-    text = log.read_text()
-    assert proc.returncode == 130, text
+    rc, text, waited = _run_and_interrupt(
+        [], tmp_path, lambda text: "running" in text, "'running'", timeout=120, code=_LONG_CALL,
+        sig=signal.SIGTERM, env={"MJX_RIDER_STOP_GRACE": "1"}, settle=0.5, wait=60)  # inside it
+    assert rc == 130, text
     assert "the call returned" not in text, text  # the loop itself would have run on
     assert "mjx-rider: interrupted; nothing was written" in text
     assert "stopped inside a compiled call" in text
@@ -357,7 +346,7 @@ def test_ctrl_c_during_tune_says_how_to_resume(tmp_path):
     args = ["tune", "--method", "cmaes", "--scenarios", "braking_0.4g", "--duration", "1.2",
             "--zn", "experiments/results/tune_vs_zn/zn.json", "--popsize", "4",
             "--generations", "100000", "--no-progress", "--out", str(out)]
-    rc, err = _run_and_interrupt(args, tmp_path, lambda _: any(out.rglob("ckpt_*.json")),
+    rc, err, _ = _run_and_interrupt(args, tmp_path, lambda _: any(out.rglob("ckpt_*.json")),
                                  "a first checkpoint")
     assert rc == 130, err
     assert "Traceback" not in err

@@ -94,7 +94,7 @@ def test_force_velocity_other_constants_match_mujoco(vmax, fvmax):
     assert ref.max() == pytest.approx(fvmax)
 
 
-def test_plant_muscles_use_the_params_vmax_and_fvmax(request):
+def test_plant_muscles_use_the_params_vmax_and_fvmax():
     """The plant's tendon tensions (plant.plant_step) for a RiderParams with non-default
     muscle_vmax / muscle_fvmax equal MuJoCo's muscle gain and bias with those constants, muscle
     by muscle, at lengths and velocities that reach every force-velocity branch."""
@@ -121,7 +121,8 @@ def test_plant_muscles_use_the_params_vmax_and_fvmax(request):
                          jnp.asarray(model.mj.qpos0), jnp.zeros(model.mj.nv))
     ref = plant.Reference(jnp.zeros(4), jnp.zeros(4), jnp.zeros(4), jnp.zeros(2), jnp.zeros(2),
                           jnp.asarray(0.0))
-    _, out = jax.jit(lambda p, s: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))(p, state)
+    step = jax.jit(lambda p, s: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))
+    _, out = step(p, state)
     hill = plant.DEFAULTS.hill
     prm = np.array([*RANGE, 1.0, 200.0, hill.lmin, hill.lmax, vmax, hill.fpmax, fvmax])
     f0 = (np.asarray(p.strength) @ st.group_mask) * st.f0
@@ -133,8 +134,7 @@ def test_plant_muscles_use_the_params_vmax_and_fvmax(request):
         for i in range(n)])
     np.testing.assert_allclose(np.asarray(out.tension), ref_f, rtol=1e-9, atol=1e-9)
     # and the defaults' curve differs there (the parameters reach the muscles)
-    _, out0 = jax.jit(lambda p, s: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))(
-        rp.default_params(feedback=0.0), state)
+    _, out0 = step(rp.default_params(feedback=0.0), state)
     assert np.abs(np.asarray(out0.tension) - ref_f).max() > 1.0
 
 
