@@ -1,0 +1,116 @@
+"""Which kernels one world's rollout spends its device time in (jax profiler, per HLO op).
+
+    python benchmarks/gpu_kernel_profile.py [--steps 2] [--out DIR] [--top 30]
+
+For a rollout of ``--steps`` steps of the 1.7 g sled (one world, model closed over, as
+``mjx_rider.batch`` does): compile, a first and a second run (each printed with the seconds since
+process start as soon as it ends: a hang shows where), then one run under ``jax.profiler.trace``.
+The trace is read back with ``jax.profiler.ProfileData`` and its events are summed per name on
+the device planes (``/device:GPU:N``: one event per kernel launch) or, on a CPU, on the host's XLA
+threads. Printed: the device time of the traced run against its wall time, and the ``--top``
+kernels by total time with their launch count and share. Written to ``DIR``: ``kernels.csv``
+(every kernel) and the raw trace.
+
+A step is ~100 launches of a few microseconds each on a GPU; a kernel whose share dwarfs the rest
+is the pathology the 2026-12-15 H100 runs met (benchmarks/results/gpu_2026-12-15.md).
+"""
+
+from __future__ import annotations
+
+import argparse
+import collections
+import csv
+import glob
+import sys
+import time
+from pathlib import Path
+
+T0 = time.perf_counter()
+
+
+def say(msg: str) -> None:
+    print(f"{time.perf_counter() - T0:8.2f} s  {msg}", flush=True)
+
+
+def kernel_table(xplane: str) -> tuple[list[tuple[str, int, float]], float, str]:
+    """(name, count, total_s) per kernel, summed over the device planes (else the host's XLA
+    threads), largest first; the total; and which planes were read."""
+    import jax
+
+    pd = jax.profiler.ProfileData.from_file(xplane)
+    planes = [pl for pl in pd.planes if pl.name.startswith("/device:")]
+    where = "device"
+    if not planes:  # CPU: XLA's ops run on the host's XLA thread pools
+        planes, where = [pl for pl in pd.planes if pl.name == "/host:CPU"], "host XLA threads"
+    count, total = collections.Counter(), collections.Counter()
+    for pl in planes:
+        for line in pl.lines:
+            if where == "host XLA threads" and "XLA" not in line.name:
+                continue
+            if where == "device" and "stream" not in line.name.lower():
+                continue  # the device's stream lines hold the kernels
+            for ev in line.events:
+                if ev.name.startswith("ThreadpoolListener"):
+                    continue
+                count[ev.name] += 1
+                total[ev.name] += ev.duration_ns * 1e-9
+    rows = sorted(((k, count[k], total[k]) for k in total), key=lambda r: -r[2])
+    return rows, sum(total.values()), f"{where}: " + ", ".join(pl.name for pl in planes)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=2)
+    ap.add_argument("--out", default="out/kernel_profile")
+    ap.add_argument("--top", type=int, default=30)
+    ap.add_argument("--record-every", type=int, default=1)
+    a = ap.parse_args(argv)
+    import jax
+
+    from mjx_rider import model as M
+    from mjx_rider import params as rp
+    from mjx_rider import rollout
+    from mjx_rider import scenarios as sc
+    from mjx_rider.cli import setup_jax
+
+    setup_jax(x64=False)
+    dev = jax.devices()[0]
+    say(f"jax {jax.__version__} on {dev.platform} {dev.device_kind}")
+    m = M.load()
+    mx = rollout.put_model(m)
+    p = rp.default_params()
+    n = a.steps
+    full = sc.sled(m.dt, lead_in=0.0).truncated(max(n * m.dt, sc.MIN_EVENT_S)).drive()
+    d = full._replace(**{k: getattr(full, k)[:n] for k in full._fields if k != "t1_drive"})
+    roll = rollout.make_rollout(m, rollout.Settings(record_every=a.record_every))
+    g = jax.jit(lambda p, d: roll(mx, p, d))
+    comp = g.lower(p, d).compile()
+    say(f"{n} steps: compiled")
+    for k in range(2):
+        t = time.perf_counter()
+        jax.block_until_ready(comp(p, d))
+        say(f"{n} steps: run {k} {time.perf_counter() - t:.4f} s")
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t = time.perf_counter()
+    with jax.profiler.trace(str(out / "trace")):
+        jax.block_until_ready(comp(p, d))
+    wall = time.perf_counter() - t
+    say(f"{n} steps: traced run {wall:.4f} s (tracing included)")
+    xplane = sorted(glob.glob(str(out / "trace" / "**" / "*.xplane.pb"), recursive=True))[-1]
+    rows, busy, where = kernel_table(xplane)
+    say(f"read {where}; {len(rows)} kernels, {sum(r[1] for r in rows)} launches, "
+        f"{busy:.4f} s summed ({1e6 * busy / n:.1f} us/step)")
+    with open(out / "kernels.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["kernel", "launches", "total_s", "share"])
+        for name, c, s in rows:
+            w.writerow([name, c, f"{s:.6g}", f"{s / busy:.4f}" if busy else ""])
+    print(f"{'kernel':60s} {'launches':>8s} {'total ms':>10s} {'share':>6s}")
+    for name, c, s in rows[: a.top]:
+        print(f"{name[:60]:60s} {c:8d} {1e3 * s:10.3f} {s / busy if busy else 0:6.1%}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
