@@ -64,6 +64,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="out/kernel_profile")
     ap.add_argument("--top", type=int, default=30)
     ap.add_argument("--record-every", type=int, default=1)
+    ap.add_argument("--batch", type=int, default=0,
+                    help="N > 0: a vmap over N copies of the parameters (one world when 0)")
     a = ap.parse_args(argv)
     import jax
 
@@ -83,9 +85,15 @@ def main(argv=None) -> int:
     full = sc.sled(m.dt, lead_in=0.0).truncated(max(n * m.dt, sc.MIN_EVENT_S)).drive()
     d = full._replace(**{k: getattr(full, k)[:n] for k in full._fields if k != "t1_drive"})
     roll = rollout.make_rollout(m, rollout.Settings(record_every=a.record_every))
-    g = jax.jit(lambda p, d: roll(mx, p, d))
+    if a.batch > 0:
+        from mjx_rider.batch import broadcast_params
+
+        p = broadcast_params(p, a.batch)
+        g = jax.jit(jax.vmap(lambda p, d: roll(mx, p, d), in_axes=(0, None)))
+    else:
+        g = jax.jit(lambda p, d: roll(mx, p, d))
     comp = g.lower(p, d).compile()
-    say(f"{n} steps: compiled")
+    say(f"{n} steps{f', vmap over {a.batch} worlds' if a.batch else ''}: compiled")
     for k in range(2):
         t = time.perf_counter()
         jax.block_until_ready(comp(p, d))

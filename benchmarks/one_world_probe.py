@@ -6,9 +6,11 @@ the program XLA actually built (what a slow first run on a GPU comes from).
 For each step count: lower, compile (ahead of time), first run, second run, each printed with the
 seconds since process start as soon as it is done (a hang shows where it hangs). Then a census of
 the optimized HLO (``compiled.as_text()``): computations, while loops with their known trip
-counts, fusions (GPU kernels), custom calls by target (cuBLAS / cuSOLVER calls inside the step
-are candidates for per-step cost), constants and their bytes (a large folded model is a candidate
-for first-run cost), written to ``DIR/hlo_<steps>.txt`` when ``--hlo`` is given.
+counts, fusions (GPU kernels), the three fusions with the largest expression when written out
+per output element (``mjx_rider.hlo.fusion_expansion``), custom calls by target (cuBLAS /
+cuSOLVER calls inside the step are candidates for per-step cost), constants and their bytes (a
+large folded model is a candidate for first-run cost), written to ``DIR/hlo_<steps>.txt`` when
+``--hlo`` is given.
 
 ``--model-arg`` passes the ``mjx.Model`` as an argument (what the 2026-12-15 H100 probe did)
 instead of closing over it (what ``mjx_rider.batch`` does).
@@ -60,7 +62,10 @@ def census(text: str) -> dict:
         for op in ("gather(", "scatter(", "dot(", "sort(", "conditional("):
             if re.search(r"\b" + re.escape(op), s):
                 c[op.rstrip("(")] += 1
-    return {**c, "while_trips": trips, "custom_calls": dict(targets),
+    from mjx_rider.hlo import fusion_expansion
+
+    worst = [f"{f.name} {f.expanded:.3g}" for f in fusion_expansion(text, top=3)]
+    return {**c, "while_trips": trips, "custom_calls": dict(targets), "largest_expansion": worst,
             "constant_MB": round(const_bytes / 1e6, 2), "lines": len(text.splitlines())}
 
 

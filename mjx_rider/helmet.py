@@ -118,6 +118,21 @@ def _quat_mat(q):
 _PLANES = ((0, 1, 2), (1, 2, 0), (2, 0, 1))
 
 
+def _rotate(a, quat, p: int, q: int, k: int):
+    """One Jacobi rotation of the (p, q) plane about axis k: zeroes ``a[p, q]``."""
+    app, aqq, apq = a[p, p], a[q, q], a[p, q]
+    diff = app - aqq
+    sgn = jnp.where(diff >= 0, 1.0, -1.0)
+    den = jnp.abs(diff)
+    den = jnp.where((den == 0) & (apq == 0), 1.0, den)  # atan2(0, 0) has no gradient
+    phi = 0.5 * jnp.arctan2(2 * apq * sgn, den)  # tan(2 phi) = 2 a_pq / (a_pp - a_qq)
+    c, s = jnp.cos(phi), jnp.sin(phi)
+    r = jnp.eye(3, dtype=a.dtype)
+    r = r.at[p, p].set(c).at[q, q].set(c).at[p, q].set(-s).at[q, p].set(s)
+    half = jnp.zeros(4, a.dtype).at[0].set(jnp.cos(0.5 * phi))
+    return r.T @ a @ r, _quat_mul(quat, half.at[1 + k].set(jnp.sin(0.5 * phi)))
+
+
 def principal(a: jax.Array, sweeps: int = JACOBI_SWEEPS) -> tuple[jax.Array, jax.Array]:
     """Principal moments ``lam`` and frame ``quat`` (w, x, y, z) of a symmetric 3 x 3 inertia:
     ``a = R(quat) diag(lam) R(quat)^T``, by cyclic Jacobi rotations.
@@ -126,23 +141,23 @@ def principal(a: jax.Array, sweeps: int = JACOBI_SWEEPS) -> tuple[jax.Array, jax
     so the moments stay on the axes they started near (no reordering) and a diagonal ``a`` is
     returned exactly (every angle exactly 0: ``lam = diag(a)``, ``quat = (1, 0, 0, 0)``).
     Differentiable (distinct moments); the angle is guarded where a plane is already diagonal
-    with equal moments."""
+    with equal moments.
+
+    The sweeps are a ``lax.scan``, not a Python loop: unrolled, the 15 chained rotations became
+    one elementwise expression that XLA's GPU backend fused into a single kernel whose every
+    output element re-evaluated the whole chain (~3e11 operations; the rollout's first run never
+    ended on an H100, benchmarks/results/gpu_2026-12-15.md). The scan's carry is materialised
+    after each sweep, so a kernel holds at most one sweep of three rotations."""
     a = jnp.asarray(a)
     quat = jnp.zeros(4, a.dtype).at[0].set(1.0)
-    for _ in range(sweeps):
+
+    def sweep(carry, _):
+        a, quat = carry
         for p, q, k in _PLANES:
-            app, aqq, apq = a[p, p], a[q, q], a[p, q]
-            diff = app - aqq
-            sgn = jnp.where(diff >= 0, 1.0, -1.0)
-            den = jnp.abs(diff)
-            den = jnp.where((den == 0) & (apq == 0), 1.0, den)  # atan2(0, 0) has no gradient
-            phi = 0.5 * jnp.arctan2(2 * apq * sgn, den)  # tan(2 phi) = 2 a_pq / (a_pp - a_qq)
-            c, s = jnp.cos(phi), jnp.sin(phi)
-            r = jnp.eye(3, dtype=a.dtype)
-            r = r.at[p, p].set(c).at[q, q].set(c).at[p, q].set(-s).at[q, p].set(s)
-            a = r.T @ a @ r
-            half = jnp.zeros(4, a.dtype).at[0].set(jnp.cos(0.5 * phi))
-            quat = _quat_mul(quat, half.at[1 + k].set(jnp.sin(0.5 * phi)))
+            a, quat = _rotate(a, quat, p, q, k)
+        return (a, quat), None
+
+    (a, quat), _ = jax.lax.scan(sweep, (a, quat), None, length=sweeps)
     return jnp.diagonal(a), quat
 
 

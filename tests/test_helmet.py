@@ -238,6 +238,46 @@ def test_principal_axes():
     assert np.array_equal(lam, diag) and np.array_equal(q, [1.0, 0.0, 0.0, 0.0])
 
 
+def test_principal_compiles_without_exponential_fusion():
+    """The compiled diagonalisation holds no fused kernel whose expression, written out per
+    output element, explodes (mjx_rider.hlo): unrolled, the 15 chained rotations fused into one
+    kernel of ~1e8 (CPU) to ~3e11 (H100) operations per element, and the rollout's first run
+    never ended on the GPU. As a scan over sweeps the largest is ~2e3, alone and vmapped."""
+    from mjx_rider.hlo import fusion_expansion
+
+    a = jnp.asarray(np.diag([0.019, 0.021, 0.014]) + 1e-3)
+    for f, x in ((helmet.principal, a), (jax.vmap(helmet.principal), jnp.stack([a] * 8))):
+        text = jax.jit(f).lower(x).compile().as_text()
+        worst = fusion_expansion(text, top=1)
+        assert worst, "no fusion found: the HLO text format changed, fix mjx_rider.hlo"
+        assert worst[0].expanded < 1e5, worst[0]
+
+
+def test_fusion_expansion_counts_shared_subexpressions_once_per_use():
+    """mjx_rider.hlo on a hand-written fused computation (an '=' inside metadata and a
+    ``/*index=*/`` comment in a tuple type, as XLA prints them): every use of a shared
+    subexpression counts its whole tree again."""
+    from mjx_rider.hlo import fusion_expansion
+
+    text = """HloModule m
+
+%fused_computation (param_0: f32[4]) -> f32[4] {
+  %param_0 = f32[4]{0} parameter(0)
+  %x = f32[4]{0} multiply(%param_0, %param_0), metadata={op_name="a=b"}
+  %y = f32[4]{0} add(%x, %x)
+  ROOT %z = (f32[4]{0}, /*index=1*/f32[4]{0}) tuple(%y, %y)
+}
+
+ENTRY %main (p: f32[4]) -> f32[4] {
+  %p = f32[4]{0} parameter(0)
+  ROOT %f = f32[4]{0} fusion(%p), kind=kLoop, calls=%fused_computation
+}
+"""
+    (f,) = fusion_expansion(text)
+    # param 1; x = 1 + 2 * 1 = 3; y = 1 + 2 * 3 = 7; root = 1 + 2 * 7 = 15
+    assert (f.name, f.instructions, f.expanded) == ("%fused_computation", 4, 15.0)
+
+
 # slow: ~53 s on the 2 CI cores, over the default suite's budget; runs under -m slow
 @pytest.mark.slow
 def test_model_derivatives_match_fd(model, dynamics):
