@@ -1,10 +1,10 @@
 #!/usr/bin/env bash
 # The first device call of a GPU session (<= 560 s), written so that one call answers as much as
 # it can: the GPU stack alone, then one world of the rider model timed from process start
-# (benchmarks/one_world_probe.py, 50 and 200 steps, the optimized HLO's census kept); if that
+# (benchmarks/one_world_probe.py, 50 steps, the optimized HLO's census kept); if that
 # world runs at a sane rate, the forward half of issue 12's benchmark (bench_throughput.py:
 # batches 1 / 4096 / 65536, the 10k x 4 paper-scenario wall time, native MuJoCo beside);
-# otherwise the same world with CUDA command buffers off and the stage profile at batch 1.
+# otherwise benchmarks/gpu_hang_probe.sh with the time left.
 #
 #   [BUDGET=540] bash benchmarks/gpu_first_call.sh OUT_DIR     (BUDGET: s for the whole call)
 set -u
@@ -25,13 +25,13 @@ for k in range(2):
     t = time.perf_counter(); c(x).block_until_ready(); print('run', k, time.perf_counter() - t)
 " 2>&1 | grep -v warp | tee "$out/trivial.log"
 echo "== one world, model closed over, XLA defaults"
-timeout -k 5 170 "$py" "$here/one_world_probe.py" --steps 50,200 --hlo "$out/hlo" 2>&1 \
+timeout -k 5 150 "$py" "$here/one_world_probe.py" --steps 50 --runs 3 --hlo "$out/hlo" 2>&1 \
   | grep -v warp | tee "$out/probe_default.log"
-# sane: the 200-step world's second run under 0.5 s (2.5 ms a step)
-if grep -q "200 steps: run 1" "$out/probe_default.log" && "$py" - "$out/probe_default.log" <<'PY'
+# sane: the 50-step world's second run under 0.125 s (2.5 ms a step)
+if grep -q "50 steps: run 1" "$out/probe_default.log" && "$py" - "$out/probe_default.log" <<'PY'
 import re, sys
-t = [float(m.group(1)) for m in re.finditer(r"200 steps: run 1 ([\d.]+) s", open(sys.argv[1]).read())]
-sys.exit(0 if t and t[0] < 0.5 else 1)
+t = [float(m.group(1)) for m in re.finditer(r"50 steps: run 1 ([\d.]+) s", open(sys.argv[1]).read())]
+sys.exit(0 if t and t[0] < 0.125 else 1)
 PY
 then
   left=$((${BUDGET:-540} - (SECONDS - t0)))
@@ -39,12 +39,8 @@ then
   timeout -k 5 "$left" "$py" "$here/bench_throughput.py" --batches 1,4096,65536 --grad-batches "" \
     --paper 10000 --out "$out" 2>&1 | grep -v warp
 else
-  echo "== one world, CUDA command buffers off"
-  XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" timeout -k 5 150 "$py" \
-    "$here/one_world_probe.py" --steps 50,200 2>&1 | grep -v warp | tee "$out/probe_nocb.log"
   left=$((${BUDGET:-540} - (SECONDS - t0)))
-  echo "== stage profile, batch 1 (limit $left s)"
-  timeout -k 5 "$left" "$py" "$here/profile_stages.py" --batch 1 --steps 100 --out "$out" 2>&1 \
-    | grep -v warp
+  echo "== not sane: the hang probe (limit $left s)"
+  BUDGET=$left bash "$here/gpu_hang_probe.sh" "$out/hang"
 fi
 echo "== done after $((SECONDS - t0)) s"
