@@ -6,7 +6,8 @@
 # batches 1 / 4096 / 65536, the 10k x 4 paper-scenario wall time, native MuJoCo beside);
 # otherwise benchmarks/gpu_hang_probe.sh with the time left.
 #
-#   [BUDGET=540] bash benchmarks/gpu_first_call.sh OUT_DIR     (BUDGET: s for the whole call)
+#   [BUDGET=540] [BATCHES=1,4096,65536] [PAPER=10000] bash benchmarks/gpu_first_call.sh OUT_DIR
+#   (BUDGET: s for the whole call; BATCHES, PAPER: the forward benchmark's batches and paper sets)
 set -u
 out=${1:?usage: gpu_first_call.sh OUT_DIR}
 mkdir -p "$out/hlo"
@@ -36,8 +37,8 @@ PY
 then
   left=$((${BUDGET:-540} - (SECONDS - t0)))
   echo "== forward benchmark (limit $left s)"
-  timeout -k 5 "$left" "$py" "$here/bench_throughput.py" --batches 1,4096,65536 --grad-batches "" \
-    --paper 10000 --out "$out" 2>&1 | grep -v warp
+  timeout -k 5 "$left" "$py" "$here/bench_throughput.py" --batches "${BATCHES:-1,4096,65536}" \
+    --grad-batches "" --paper "${PAPER:-10000}" --out "$out" 2>&1 | grep -v warp
 else
   left=$((${BUDGET:-540} - (SECONDS - t0)))
   echo "== not sane: the hang probe (limit $left s)"
