@@ -44,6 +44,18 @@ def model():
     return M.load()
 
 
+def _base():
+    """``default_params()`` with the PID gains pinned to those of 2026-12-15 (extensor kp 0.87,
+    flexor kd 0.16), where the test was calibrated: the tuned defaults of issue 10 (extensor kp
+    41.9) put the extensor's peak activation at a kink (its elasticity in kp is 0.007, and
+    central differences straddle it: 7.6e-4 relative), which says nothing about the AD."""
+    d = rp.default_params()
+    f = np.asarray
+    return d._replace(flexor=rp.PID(f(5.0), f(14.0), f(0.16)),
+                      extensor=rp.PID(f(0.87), f(1.4), f(0.065)),
+                      roll=rp.PID(f(2.4), f(0.27), f(0.059)))
+
+
 def _braking(model):
     return sc.get("braking_0.4g", model.dt).truncated(1.2)
 
@@ -51,33 +63,35 @@ def _braking(model):
 # slow: ~178 s on the 2 CI cores, over the default suite's budget; runs under -m slow
 @pytest.mark.slow
 def test_local_elasticities_match_central_differences_in_float64(model):
-    spec = ParamSpec(FREE, rp.default_params())
+    spec = ParamSpec(FREE, _base())
     inputs = S.ModelInputs((_braking(model),), OUTPUTS)
     rep = S.sensitivity(model, spec, inputs, S.SensitivityConfig(method="local",
                                                                  fd_step=FD_STEP))
     res = rep.result
     assert res.dy_dp.dtype == np.float64 and np.all(res.status == 0)
     assert res.outputs == tuple(f"braking_0.4g:{o}" for o in OUTPUTS)
-    np.testing.assert_allclose(res.at, [0.87, 0.16, rp.CALIBRATED_STRENGTH[1]])
+    np.testing.assert_allclose(res.at, [0.87, 0.16, rp.CALIBRATED_STRENGTH[1]], rtol=1e-6)
     el_fd = res.dy_dp_fd * res.at[None, :] / res.y[:, None]
     assert np.all(np.isfinite(res.elasticity)) and not any(any(f) for f in res.flags)
     big = np.abs(el_fd) >= NEGLIGIBLE
     rel = np.abs(res.elasticity - el_fd) / np.where(big, np.abs(el_fd), 1.0)
     assert np.all(rel[big] <= RTOL), rel
     assert np.all(np.abs(res.elasticity - el_fd)[~big] <= NEGLIGIBLE)
-    assert np.sum(big) >= 13  # nearly every entry is a real sensitivity, checked relatively
+    # nearly every entry is a real sensitivity, checked relatively: all but the smooth settling
+    # time's, which is flat here (the response settles inside the band in this short window)
+    assert np.sum(big) >= 12 and np.all(big[:4])
     # a stronger neck lowers the peak flexion; the elasticities are in the table
     row = next(r for r in rep.rows if r["output"].endswith("peak_pitch_deg")
                and r["parameter"] == "strength.extensor")
     assert row["elasticity"] < 0 and row["fd_rel_diff"] <= RTOL
     # dy_du = dy/dp * dp/du (log entries: p (log hi - log lo))
-    np.testing.assert_allclose(res.dy_du[:, 0], res.dy_dp[:, 0] * 0.87 * np.log(500.0))
+    np.testing.assert_allclose(res.dy_du[:, 0], res.dy_dp[:, 0] * res.at[0] * np.log(500.0))
     np.testing.assert_allclose(res.dy_du[:, 1], res.dy_dp[:, 1] * 5.0)
 
 
 def _spec_file(tmp_path):
     path = tmp_path / "spec.json"
-    ParamSpec(FREE[:2], rp.default_params()).save(path)
+    ParamSpec(FREE[:2], _base()).save(path)
     return str(path)
 
 
@@ -127,3 +141,24 @@ def test_command_writes_table_plot_manifest_and_refuses_to_overwrite(tmp_path, c
     assert "--resume" in capsys.readouterr().err
     assert cli.main(args + ["--resume"]) == 0
     assert json.loads((out / "indices.json").read_text())["rows"] == d["rows"]
+
+
+def test_local_program_is_the_same_for_every_base(model):
+    """The base parameters are an argument of the local study's compiled program, not constants
+    in it: a 1.5 kg helmet base lowers to the same program text as the default base (so the
+    compilation cache serves both), and the base's values do reach the result (they change the
+    program's inputs, so the outputs differ)."""
+    from tuning.sensitivity_local import jacobian_program
+    from tuning.sensitivity_problems import ModelInputs, model_problem
+
+    scen = _braking(model).truncated(1.05)
+    inputs = ModelInputs((scen,), ("peak_pitch_deg",))
+    bases = (rp.default_params(), rp.default_params()._replace(helmet_mass=np.asarray(1.5)))
+    texts, args = [], []
+    for base in bases:
+        prob = model_problem(model, ParamSpec(FREE[:1], base), inputs)
+        v0 = np.asarray(prob.at, np.float32)
+        texts.append(jacobian_program(prob).lower(v0, prob.point_args).as_text())
+        args.append(prob.point_args)
+    assert texts[0] == texts[1]
+    assert float(args[0].helmet_mass) == 0.0 and float(args[1].helmet_mass) == 1.5

@@ -73,17 +73,24 @@ class LocalResult(NamedTuple):
     dy_dp_fd: np.ndarray | None = None  # (K, D) central finite differences, if asked
 
 
-def jacobian(problem: Problem, at) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(y (K,), status (K,), dy/dp (K, D))`` at ``at`` by ``jax.jacfwd`` of ``problem.point``."""
+def jacobian_program(problem: Problem):
+    """The jitted ``(values (D,), point_args) -> (dy/dp, (y, status))`` of a local study:
+    ``jax.jacfwd`` of ``problem.point``, with ``problem.point_args`` traced (not folded in)."""
     if problem.point is None:
         raise InputError("sensitivity: this problem has no differentiable point function")
 
-    def f(v):
-        y, st = problem.point(v)
+    def f(v, args):
+        y, st = problem.point(v) if args is None else problem.point(v, args)
         return y, (y, st)
 
+    return jax.jit(jax.jacfwd(f, has_aux=True))
+
+
+def jacobian(problem: Problem, at) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(y (K,), status (K,), dy/dp (K, D))`` at ``at`` by ``jax.jacfwd`` of ``problem.point``."""
+    fn = jacobian_program(problem)
     v0 = jnp.asarray(np.asarray(at, float), jnp.zeros(()).dtype)
-    jac, (y, st) = jax.jit(jax.jacfwd(f, has_aux=True))(v0)
+    jac, (y, st) = fn(v0, problem.point_args)
     return np.asarray(y, float), np.asarray(st, np.int32), np.asarray(jac, float)
 
 

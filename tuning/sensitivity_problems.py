@@ -8,8 +8,10 @@ through the very code that studies the rider model (:func:`model_problem`):
 * ``Problem.batch(values (n, D)) -> (y (n, K), status (n, K))``: host function, chunked; for the
   model one :meth:`mjx_rider.batch.Batch.run` whose per-world ``reduce`` computes the outputs
   inside the compiled call (CPU loop or sharded vmap chunks: the batch layer decides);
-* ``Problem.point(values (D,)) -> (y (K,), status (K,))``: traceable, for ``jax.jacfwd``; for
-  the model :meth:`~mjx_rider.batch.Batch.reduced` with the ``mjx.Model`` closed over.
+* ``Problem.point(values (D,)[, point_args]) -> (y (K,), status (K,))``: traceable, for
+  ``jax.jacfwd``; for the model :meth:`~mjx_rider.batch.Batch.reduced` with the ``mjx.Model``
+  closed over and the spec's base parameters as ``point_args``, a traced argument, so one
+  compiled program serves every base (a helmet variant, another fit) of the same spec.
 
 Outputs of the model (:data:`OUTPUTS`), each a column ``"<scenario>:<name>"`` per scenario:
 
@@ -42,7 +44,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider import metrics, rollout
-from mjx_rider.batch import BatchOptions, make_batch
+from mjx_rider.batch import BatchOptions, make_batch, strong
 from mjx_rider.csvio import InputError
 from mjx_rider.model import GROUPS, RiderModel
 from mjx_rider.scenarios import Scenario
@@ -152,10 +154,14 @@ class Problem:
     space: Space
     outputs: tuple[str, ...]
     batch: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray]]
-    point: Callable[[jax.Array], tuple[jax.Array, jax.Array]] | None = None
+    point: Callable[..., tuple[jax.Array, jax.Array]] | None = None
     config: dict = field(default_factory=dict)
     chunk: int | None = None
     at: np.ndarray | None = None  # default point of a local study (values, (D,))
+    # passed to ``point`` as a second, traced argument when not None (the model's base
+    # parameters): values that would otherwise be constants folded into the compiled program,
+    # so another base would compile it again
+    point_args: Any = None
 
 
 # ------------------------------------------------------------------------------------------------
@@ -264,8 +270,9 @@ def model_problem(model: RiderModel, spec, inputs: ModelInputs) -> Problem:
 
     mx = rollout.put_model(model)
 
-    def point(v):
-        y, status, _ = batch.reduced(mx, spec.from_values(v), batch.drives, aux, reduce)
+    def point(v, base):
+        p = type(spec)(spec.free, base).from_values(v)  # the spec on a traced base
+        y, status, _ = batch.reduced(mx, p, batch.drives, aux, reduce)
         return y[mi, ji], status[mi]
 
     config = {"scenarios": [s.name for s in scens], "outputs": list(names),
@@ -274,7 +281,7 @@ def model_problem(model: RiderModel, spec, inputs: ModelInputs) -> Problem:
               "spec": spec.to_dict(), "dtype": str(jnp.zeros(()).dtype)}
     chunk = None if batch.loop else batch.chunk(4096, o.chunk_size, o.n_devices)
     return Problem(Space.from_spec(spec), cols, run_batch, point, config, chunk,
-                   np.asarray(spec.init_values(), float))
+                   np.asarray(spec.init_values(), float), point_args=strong(spec.base))
 
 
 # ------------------------------------------------------------------------------------------------
