@@ -25,11 +25,7 @@ import sys
 import time
 from pathlib import Path
 
-T0 = time.perf_counter()
-
-
-def say(msg: str) -> None:
-    print(f"{time.perf_counter() - T0:8.2f} s  {msg}", flush=True)
+from one_world_probe import load_world, say  # same folder: run as a script
 
 
 def kernel_table(xplane: str) -> tuple[list[tuple[str, int, float]], float, str]:
@@ -67,20 +63,10 @@ def main(argv=None) -> int:
     ap.add_argument("--batch", type=int, default=0,
                     help="N > 0: a vmap over N copies of the parameters (one world when 0)")
     a = ap.parse_args(argv)
-    import jax
-
-    from mjx_rider import model as M
-    from mjx_rider import params as rp
     from mjx_rider import rollout
     from mjx_rider import scenarios as sc
-    from mjx_rider.cli import setup_jax
 
-    setup_jax(x64=False)
-    dev = jax.devices()[0]
-    say(f"jax {jax.__version__} on {dev.platform} {dev.device_kind}")
-    m = M.load()
-    mx = rollout.put_model(m)
-    p = rp.default_params()
+    jax, m, mx, p = load_world()
     n = a.steps
     full = sc.sled(m.dt, lead_in=0.0).truncated(max(n * m.dt, sc.MIN_EVENT_S)).drive()
     d = full._replace(**{k: getattr(full, k)[:n] for k in full._fields if k != "t1_drive"})

@@ -69,6 +69,23 @@ def census(text: str) -> dict:
             "constant_MB": round(const_bytes / 1e6, 2), "lines": len(text.splitlines())}
 
 
+def load_world():
+    """JAX set up as the commands do (float32, their compile cache), the device named, and the
+    rider model: ``(jax, model, mjx model, default_params())``."""
+    import jax
+
+    from mjx_rider import model as M
+    from mjx_rider import params as rp
+    from mjx_rider import rollout
+    from mjx_rider.cli import setup_jax
+
+    setup_jax(x64=False)
+    dev = jax.devices()[0]
+    say(f"jax {jax.__version__} on {dev.platform} {dev.device_kind}")
+    m = M.load()
+    return jax, m, rollout.put_model(m), rp.default_params()
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--steps", default="50,200")
@@ -76,20 +93,10 @@ def main(argv=None) -> int:
     ap.add_argument("--runs", type=int, default=2)
     ap.add_argument("--hlo", default=None)
     a = ap.parse_args(argv)
-    import jax
-
-    from mjx_rider import model as M
-    from mjx_rider import params as rp
     from mjx_rider import rollout
     from mjx_rider import scenarios as sc
-    from mjx_rider.cli import setup_jax
 
-    setup_jax(x64=False)
-    dev = jax.devices()[0]
-    say(f"jax {jax.__version__} on {dev.platform} {dev.device_kind}")
-    m = M.load()
-    mx = rollout.put_model(m)
-    p = rp.default_params()
+    jax, m, mx, p = load_world()
     say("model loaded")
     for n in (int(s) for s in a.steps.split(",")):
         d = sc.sled(m.dt, lead_in=0.0).truncated(n * m.dt).drive()

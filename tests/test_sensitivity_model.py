@@ -70,7 +70,7 @@ def test_local_elasticities_match_central_differences_in_float64(model):
     res = rep.result
     assert res.dy_dp.dtype == np.float64 and np.all(res.status == 0)
     assert res.outputs == tuple(f"braking_0.4g:{o}" for o in OUTPUTS)
-    np.testing.assert_allclose(res.at, [0.87, 0.16, rp.CALIBRATED_STRENGTH[1]], rtol=1e-6)
+    np.testing.assert_allclose(res.at, [0.87, 0.16, rp.CALIBRATED_STRENGTH[1]])
     el_fd = res.dy_dp_fd * res.at[None, :] / res.y[:, None]
     assert np.all(np.isfinite(res.elasticity)) and not any(any(f) for f in res.flags)
     big = np.abs(el_fd) >= NEGLIGIBLE
@@ -146,8 +146,7 @@ def test_command_writes_table_plot_manifest_and_refuses_to_overwrite(tmp_path, c
 def test_local_program_is_the_same_for_every_base(model):
     """The base parameters are an argument of the local study's compiled program, not constants
     in it: a 1.5 kg helmet base lowers to the same program text as the default base (so the
-    compilation cache serves both), and the base's values do reach the result (they change the
-    program's inputs, so the outputs differ)."""
+    compilation cache serves both), and each base travels as the program's input."""
     from tuning.sensitivity_local import jacobian_program
     from tuning.sensitivity_problems import ModelInputs, model_problem
 

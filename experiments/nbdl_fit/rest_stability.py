@@ -54,13 +54,13 @@ def oscillation(scen, out, steady: float = 0.5) -> float:
     """The largest peak-to-peak of any group or roller-side activation about its straight-line
     trend, over the windows ``ripple`` rates (the last ``steady`` s before the event and of each
     phase): a swing shows here, a slow settle or drift (which ``ripple`` counts too) does not."""
+    from mjx_rider.validation.cases import steady_windows
+
     ts = np.asarray(out.t) + float(scen.t[0])
-    t0 = float(scen.t[0])
-    wins = [(max(t0, -steady), 0.0)] if t0 < 0 else []
-    wins += [(max(a, b - steady), b) for a, b, _ in scen.phases]
     acts = np.concatenate([out.activation, out.activation_side], axis=-1)
     worst = 0.0
-    for lo, hi in wins:
+    for a, hi, _ in steady_windows(scen, steady):
+        lo = max(a, hi - steady)
         sel = (ts >= lo - 1e-9) & (ts <= hi + 1e-9)
         if sel.sum() < 3:
             continue

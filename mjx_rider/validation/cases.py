@@ -150,16 +150,22 @@ def paper_rows(runs: dict, label: str) -> list[Row]:
     return rows
 
 
+def steady_windows(scenario, steady: float = 0.5) -> list[tuple[float, float, str]]:
+    """``(start, end, label)`` (scenario time) of the windows :func:`ripple` rates: the last
+    ``steady`` s at rest before the event (the lead-in), then each of the scenario's phases
+    (whose last ``steady`` s ``metrics.summary`` rates)."""
+    t0 = float(scenario.t[0])
+    windows = [(max(t0, -steady), 0.0, "at rest before")] if t0 < 0 else []
+    return windows + [(a, b, label) for a, b, label in scenario.phases]
+
+
 def ripple(run, steady: float = 0.5) -> tuple[float, str]:
     """The largest peak-to-peak activation of any group or roller side over the steady windows
     of a run: the last ``steady`` s at rest before the event (the lead-in) and the last
     ``steady`` s of each of the scenario's phases (``metrics.summary``'s ``ripple_activation``);
     with the window and channel where it is largest."""
-    t0 = float(run.scenario.t[0])
-    windows = [(max(t0, -steady), 0.0, "at rest before")] if t0 < 0 else []
-    windows += [(a, b, label) for a, b, label in run.scenario.phases]
     worst, where = -np.inf, ""
-    for a, b, label in windows:
+    for a, b, label in steady_windows(run.scenario, steady):
         s = window_summary(run, a, b - 1e-9)
         for k, v in s.items():
             if k.startswith("ripple_activation.") and np.isfinite(v) and v > worst:
