@@ -1,27 +1,54 @@
 #!/usr/bin/env bash
-# Issue 11 study, global part on a CPU: Morris (r = R trajectories) then Sobol' (N = N base
-# samples, Saltelli / Jansen through SALib) of the 0.4 g braking sled over spec_sobol.json (11
-# controller, plant and helmet parameters around the calibrated default_params()), outputs the
-# braking-onset peak pitch, the peak extensor activation and the extensor activation ripple,
-# from the braking onset (t = 0) on; failed worlds dropped with their blocks and flagged.
-#   bash experiments/sensitivity/run_global_cpu.sh OUT_DIR        (R=16 N=128: ~1.5 + ~16 min on 2 cores)
-# The GPU study of issue 11 (N >= 4096 on a full-length paper scenario) is the same command with
-# a larger N and another scenario.
+# Issue 11 study, global part on a CPU: Morris (r = R trajectories) then Sobol' (N base samples,
+# Saltelli sampling and SALib's estimators), each output from its event (t = 0) on; Sobol' drops
+# failed worlds with their blocks and flags the output (none failed in the 2026-12-22 runs).
+#   braking: the 0.4 g braking sled over spec_sobol.json (11 controller, plant and helmet
+#            parameters around the calibrated default_params()): the braking-onset peak pitch,
+#            the peak extensor activation and the extensor activation ripple;
+#   nbdl:    NBDL calibration runs 8 g 1587 and 12 g 1607 over spec_nbdl_global.json (12 active
+#            and passive neck parameters over their published ranges) around the rest-stable
+#            lead2 fit, 2 s lead-in: the head flexion peak.
+#   bash experiments/sensitivity/run_global_cpu.sh OUT_DIR [braking] [nbdl]   (default: both)
+# Sizes R (default 16), N (default 128 braking, NBDL_N default 64 nbdl). 2-core CPU, 2026-12-22:
+# braking 91 s + 673 s. The GPU study of issue 11 (N >= 4096 on a full-length paper scenario)
+# is the same command with a larger N and another scenario. NBDL 15 g runs: never read.
 set -eu
-out=${1:?usage: run_global_cpu.sh OUT_DIR}
+out=${1:?usage: run_global_cpu.sh OUT_DIR [braking] [nbdl]}
+shift
+parts=("$@")
+[ ${#parts[@]} -eq 0 ] && parts=(braking nbdl)
 here=$(cd "$(dirname "$0")" && pwd)
 root=$(cd "$here/../.." && pwd)
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
 py=${PYTHON:-python}
 mjx() { "$py" -c 'import sys; from tuning.cli import main; sys.exit(main(sys.argv[1:]))' "$@"; }
-R=${R:-16} N=${N:-128}
-common=(--scenarios braking_0.4g --spec "$here/spec_sobol.json" --t-from 0 --seed 0 --no-progress
-        --outputs peak_pitch_deg,peak_activation.extensor,ripple_activation.extensor)
+R=${R:-16} N=${N:-128} NBDL_N=${NBDL_N:-64}
+nbdl="$root/experiments/data/nbdl"
+lead2="$root/experiments/results/nbdl_fit/cpu_cmaes_12x25_physio_lead2/result.json"
 mkdir -p "$out"
-t0=$SECONDS
-mjx sensitivity --method morris --samples "$R" "${common[@]}" --out "$out/morris_cpu_braking"
-echo "morris R=$R: $((SECONDS - t0)) s" | tee -a "$out/times.txt"
-t0=$SECONDS
-mjx sensitivity --method sobol --samples "$N" --failures drop "${common[@]}" \
-  --out "$out/sobol_cpu_braking"
-echo "sobol N=$N: $((SECONDS - t0)) s" | tee -a "$out/times.txt"
+
+study() {  # name method samples extra-args...
+  local name=$1 method=$2 n=$3
+  shift 3
+  local t0=$SECONDS
+  mjx sensitivity --method "$method" --samples "$n" --t-from 0 --seed 0 --no-progress "$@" \
+    --out "$out/$name"
+  echo "$name ($method, $n): $((SECONDS - t0)) s" | tee -a "$out/times_global_cpu.txt"
+}
+
+for p in "${parts[@]}"; do
+  case $p in
+    braking)
+      b=(--scenarios braking_0.4g --spec "$here/spec_sobol.json"
+         --outputs peak_pitch_deg,peak_activation.extensor,ripple_activation.extensor)
+      study morris_cpu_braking morris "$R" "${b[@]}"
+      study sobol_cpu_braking sobol "$N" --failures drop "${b[@]}" ;;
+    nbdl)
+      n=(--scenarios "$nbdl/nbdl_8g_frontal_1587.csv,$nbdl/nbdl_12g_frontal_1607.csv"
+         --spec "$here/spec_nbdl_global.json" --base "$lead2" --lead-in 2
+         --outputs peak_pitch_deg,peak_activation.extensor)
+      study morris_cpu_nbdl morris "$R" "${n[@]}"
+      study sobol_cpu_nbdl sobol "$NBDL_N" --failures drop "${n[@]}" ;;
+    *) echo "unknown part $p (braking, nbdl)" >&2; exit 2 ;;
+  esac
+done
