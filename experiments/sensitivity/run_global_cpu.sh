@@ -7,13 +7,18 @@
 #            the peak extensor activation and the extensor activation ripple;
 #   nbdl:    NBDL calibration runs 8 g 1587 and 12 g 1607 over spec_nbdl_global.json (12 active
 #            and passive neck parameters over their published ranges) around the rest-stable
-#            lead2 fit, 2 s lead-in: the head flexion peak.
-#   bash experiments/sensitivity/run_global_cpu.sh OUT_DIR [braking] [nbdl]   (default: both)
-# Sizes R (default 16), N (default 128 braking, NBDL_N default 64 nbdl). 2-core CPU, 2026-12-22:
-# braking 91 s + 673 s. The GPU study of issue 11 (N >= 4096 on a full-length paper scenario)
-# is the same command with a larger N and another scenario. NBDL 15 g runs: never read.
+#            lead2 fit, 2 s lead-in: the head flexion peak;
+#   circle:  the 0.8 g circle (9 s) over spec_circle_global.json (10 roll-controller, roller and
+#            helmet parameters around default_params()): steady and peak roll, peak left-roller
+#            activation.
+#   bash experiments/sensitivity/run_global_cpu.sh OUT_DIR [braking] [nbdl] [circle]
+#                                                            (default: braking nbdl)
+# Sizes R (default 16), N (default 128 braking), NBDL_N, CIRCLE_N (default 64). 2-core CPU,
+# 2026-12-22: braking 91 s + 673 s, nbdl 104 s + 256 s. The GPU study of issue 11 (N >= 4096
+# on a full-length paper scenario) is the same command with a larger N and another scenario.
+# circle 228 s + 812 s. NBDL 15 g runs: never read.
 set -eu
-out=${1:?usage: run_global_cpu.sh OUT_DIR [braking] [nbdl]}
+out=${1:?usage: run_global_cpu.sh OUT_DIR [braking] [nbdl] [circle]}
 shift
 parts=("$@")
 [ ${#parts[@]} -eq 0 ] && parts=(braking nbdl)
@@ -22,7 +27,7 @@ root=$(cd "$here/../.." && pwd)
 export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}"
 py=${PYTHON:-python}
 mjx() { "$py" -c 'import sys; from tuning.cli import main; sys.exit(main(sys.argv[1:]))' "$@"; }
-R=${R:-16} N=${N:-128} NBDL_N=${NBDL_N:-64}
+R=${R:-16} N=${N:-128} NBDL_N=${NBDL_N:-64} CIRCLE_N=${CIRCLE_N:-64}
 nbdl="$root/experiments/data/nbdl"
 lead2="$root/experiments/results/nbdl_fit/cpu_cmaes_12x25_physio_lead2/result.json"
 mkdir -p "$out"
@@ -49,6 +54,11 @@ for p in "${parts[@]}"; do
          --outputs peak_pitch_deg,peak_activation.extensor)
       study morris_cpu_nbdl morris "$R" "${n[@]}"
       study sobol_cpu_nbdl sobol "$NBDL_N" --failures drop "${n[@]}" ;;
-    *) echo "unknown part $p (braking, nbdl)" >&2; exit 2 ;;
+    circle)
+      c=(--scenarios circle --spec "$here/spec_circle_global.json"
+         --outputs steady_roll_deg,peak_roll_deg,peak_activation.roll_left)
+      study morris_cpu_circle morris "$R" "${c[@]}"
+      study sobol_cpu_circle sobol "$CIRCLE_N" --failures drop "${c[@]}" ;;
+    *) echo "unknown part $p (braking, nbdl, circle)" >&2; exit 2 ;;
   esac
 done
