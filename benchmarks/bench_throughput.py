@@ -16,9 +16,10 @@ Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
   (``Evaluator.value_and_grad_batch``, ``Settings(checkpoint=True)``); gradients/s.
 * ``paper``: ``--paper`` parameter sets x the 4 paper scenarios (sled, circle, braking 0.2 /
   0.4 g: 9 s at the model's step, padded), wall time compile included (the issue's 60 s mark).
-* ``native``: MuJoCo's C stepping (``mujoco.rollout``, one ``MjData`` per thread, all host
-  cores) of the same MJCF, **physics only**: zero controls, so no controller, muscle or passive
-  forces are computed in the loop (those live in JAX); steps/s over the same horizon.
+* ``native``: MuJoCo's C stepping (``native_rate.py``: ``mujoco.rollout``, one ``MjData`` per
+  thread; one core, then all host cores) of the same MJCF, **physics only**: zero controls, so
+  no controller, muscle or passive forces are computed in the loop (those live in JAX); steps/s
+  over the same horizon.
 
 Every row names the device, card, versions, batch, horizon, dt and the command.
 """
@@ -28,8 +29,6 @@ from __future__ import annotations
 import argparse
 import csv
 import datetime
-import os
-import platform
 import signal
 import sys
 import time
@@ -45,6 +44,9 @@ from mjx_rider import params as rp
 from mjx_rider import scenarios as sc
 from mjx_rider.batch import make_batch
 from mjx_rider.cli import setup_jax
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from native_rate import native  # the baseline, shared with the sensitivity study
 
 HERE = Path(__file__).resolve().parent
 
@@ -148,32 +150,6 @@ def paper(model, n: int, device) -> dict:
             "status_ok": int((res.status == 0).sum())}
 
 
-def native(model, scen, nbatch: int) -> dict:
-    """MuJoCo C, all host cores, physics only (zero controls): steps/s."""
-    import mujoco
-    from mujoco import rollout as mj_rollout
-
-    m = model.mj
-    nthread = os.cpu_count() or 1
-    datas = [mujoco.MjData(m) for _ in range(nthread)]
-    d = mujoco.MjData(m)
-    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
-    state0 = np.zeros(mujoco.mj_stateSize(m, spec))
-    mujoco.mj_getState(m, d, state0, spec)
-    states = np.tile(state0, (nbatch, 1))
-    steps = scen.steps
-    ctrl = np.zeros((nbatch, steps, m.nu))
-    mj_rollout.rollout(m, datas, states[:1], ctrl[:1, :10])  # warm the pool
-    t0 = time.perf_counter()
-    mj_rollout.rollout(m, datas, states, ctrl, persistent_pool=True)
-    run_s = time.perf_counter() - t0
-    return {"kind": "native (physics only, C, all cores)", "device": "cpu",
-            "card": f"{platform.processor() or platform.machine()} x {nthread} threads",
-            "batch": nbatch, "worlds": nbatch, "steps": steps, "dt": model.dt, "compile_s": 0.0,
-            "run_s": round(run_s, 3), "rate": nbatch * steps / run_s, "unit": "world-steps/s",
-            "peak_mem_gb": None, "status_ok": nbatch}
-
-
 def _cells(row) -> str:
     return "| " + " | ".join(f"{row['rate']:,.0f}" if k == "rate" else str(row.get(k, ""))
                              for k in FIELDS[:SHOWN]) + " |"
@@ -215,7 +191,7 @@ def _plots(rows, out: Path) -> None:
         fig, ax = plt.subplots(figsize=(6, 4))
         ax.loglog([r["batch"] for r in rs], [r["rate"] for r in rs], "o-",
                   label=f"{rs[0]['card']} (MJX)")
-        nat = [r for r in rows if r["kind"].startswith("native")]
+        nat = [r for r in rows if r["kind"].startswith("native") and "all cores" in r["kind"]]
         if kind == "forward" and nat:
             ax.axhline(nat[0]["rate"], color="k", ls="--", label=f"native C, {nat[0]['card']}")
         ax.set_xlabel("batch (parameter sets)")
@@ -249,8 +225,9 @@ def main(argv=None) -> int:
     signal.signal(signal.SIGTERM, lambda *_: sys.exit(124))
     try:
         # the baseline first: it is cheap, and every later row is read against it
-        rows.append({**base, **native(model, scen, a.native_batch)})
-        _append(rows[-1], out)
+        for threads, worlds in ((1, 16), (None, a.native_batch)):  # one core, then every core
+            rows.append({**base, **native(model.mj, scen.steps, worlds, threads)})
+            _append(rows[-1], out)
         jobs = [("forward", int(n)) for n in a.batches.split(",") if n] + \
                [("gradient", int(n)) for n in a.grad_batches.split(",") if n]
         for kind, n in jobs:
