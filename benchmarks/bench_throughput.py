@@ -13,7 +13,9 @@ Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
   (peak tilt); compile s (ahead-of-time, apart), run s (the second call), world-steps/s.
 * ``gradient``: ``value_and_grad`` of a tracking loss (RMS of head pitch against a recorded
   trajectory, over the same window) for N parameter sets in one call
-  (``Evaluator.value_and_grad_batch``, ``Settings(checkpoint=True)``); gradients/s.
+  (``Evaluator.value_and_grad_batch``, ``Settings(checkpoint=True)``); gradients/s. The kind
+  names how the traced reverse pass came (``mjx_rider.aot``): ``loaded`` from the cache
+  directory's saved export, ``exported`` (traced now and saved) or ``jit``.
 * ``paper``: ``--paper`` parameter sets x the 4 paper scenarios (sled, circle, braking 0.2 /
   0.4 g: 9 s at the model's step, padded), wall time compile included (the issue's 60 s mark).
 * ``native``: MuJoCo's C stepping (``native_rate.py``: ``mujoco.rollout``, one ``MjData`` per
@@ -130,7 +132,9 @@ def gradient(model, scen, n: int, device) -> dict:
         t0 = time.perf_counter()
         values, _, _ = jax.block_until_ready(f(zs))
         run_s = time.perf_counter() - t0
-    return {"kind": "gradient", "batch": n, "worlds": n, "steps": batch.steps, "dt": model.dt,
+    how = next(iter(f.programs.values()))[1]  # the reverse pass: loaded / exported / jit
+    return {"kind": f"gradient ({how})", "batch": n, "worlds": n, "steps": batch.steps,
+            "dt": model.dt,
             "compile_s": round(first - run_s, 2), "first_s": None, "run_s": round(run_s, 3),
             "rate": n / run_s,
             "unit": "gradients/s", "peak_mem_gb": _peak_gb(device),
@@ -185,7 +189,7 @@ def _plots(rows, out: Path) -> None:
     plt = agg()
     for kind, fname, ylab in (("forward", "throughput_forward.png", "world-steps/s"),
                               ("gradient", "throughput_gradient.png", "gradients/s")):
-        rs = [r for r in rows if r["kind"] == kind]
+        rs = [r for r in rows if r["kind"].split(" (")[0] == kind]
         if not rs:
             continue
         fig, ax = plt.subplots(figsize=(6, 4))

@@ -22,7 +22,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_rider import rollout
+from mjx_rider import aot, rollout
 from mjx_rider.batch import (
     Batch,
     BatchOptions,
@@ -277,13 +277,28 @@ def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty):
     """``z_batch (N, dim) -> (values (N,), grads (N, dim), SingleAux batch)``: ``vmap`` of
     ``value_and_grad`` over parameter sets in one compiled call (many starts / candidates of a
     gradient fit at once; the reported value is +inf for a failed world, its gradient finite)."""
-    vg = jax.value_and_grad(_core(spec, batch, objective, w, penalty, True), has_aux=True)
-    fn = jax.jit(jax.vmap(vg, in_axes=(0, None, None)))
+    core = _core(spec, batch, objective, w, penalty, True)
+    vg = jax.vmap(jax.value_and_grad(core, has_aux=True), in_axes=(0, None, None))
+    leaves, tree = jax.tree.flatten((batch.drives, refs))
+
+    def flat(z, *leaves):  # flat arrays in and out: what jax.export saves
+        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
+        return value, grad, aux.value, aux.per_scenario, aux.status
+
+    def forward(z, *leaves):  # the cheap trace that keys the saved program (mjx_rider.aot)
+        return jax.vmap(core, in_axes=(0, None, None))(z, *jax.tree.unflatten(tree, leaves))
+
+    programs = {}
 
     def f(z_batch):
-        (value, aux), grad = fn(jnp.asarray(z_batch), batch.drives, refs)
-        return value, grad, aux
+        z = jnp.asarray(z_batch)
+        if (z.shape, z.dtype) not in programs:
+            programs[z.shape, z.dtype] = aot.cached(flat, (z, *leaves), key_fn=forward,
+                                                    tag="value_and_grad_batch")
+        value, grad, *aux = programs[z.shape, z.dtype][0](z, *leaves)
+        return value, grad, SingleAux(*aux)
 
+    f.programs = programs  # (shape, dtype) -> (program, how it came: loaded / exported / jit)
     return f
 
 
