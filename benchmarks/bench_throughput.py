@@ -55,7 +55,6 @@ HERE = Path(__file__).resolve().parent
 
 def random_params(n: int, seed: int):
     """The random PID gain sets of bench_rollout.py (same distribution)."""
-    sys.path.insert(0, str(HERE))
     from bench_rollout import random_params as draw
 
     return draw(n, seed)

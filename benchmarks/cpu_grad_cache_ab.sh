@@ -12,13 +12,7 @@ base=${1:?usage: cpu_grad_cache_ab.sh BASE_REV [NEW_REV]}
 new=${2:-WORKTREE}
 root=$(cd "$(dirname "$0")/.." && pwd)
 py=${PYTHON:-$root/.venv/bin/python}
-tmp=$(mktemp -d)
-trap 'git -C "$root" worktree remove --force "$tmp/A" >/dev/null 2>&1 || true;
-      [ "$new" = WORKTREE ] || git -C "$root" worktree remove --force "$tmp/B" >/dev/null 2>&1 || true;
-      rm -rf "$tmp"' EXIT
-git -C "$root" worktree add -q --detach "$tmp/A" "$base"
-if [ "$new" = WORKTREE ]; then src_b=$root; else git -C "$root" worktree add -q --detach "$tmp/B" "$new"; src_b=$tmp/B; fi
-declare -A src=([A]="$tmp/A" [B]="$src_b")
+source "$root/benchmarks/ab_worktrees.sh"  # $tmp, src[A], src[B]
 for side in A B; do
   for k in cold cached; do
     t0=$(date +%s.%N)

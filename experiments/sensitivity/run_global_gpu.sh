@@ -15,7 +15,7 @@ export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
 py=${PYTHON:-python}
 N=${N:-4096}
 mkdir -p "$out"
-card=$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1 || echo cpu)
+card=$(nvidia-smi --query-gpu=name --format=csv,noheader 2>/dev/null | head -1)
 card=${card:-cpu}
 t0=$(date +%s.%N)
 "$py" -c 'import sys; from tuning.cli import main; sys.exit(main(sys.argv[1:]))' sensitivity \
@@ -24,16 +24,17 @@ t0=$(date +%s.%N)
   --outputs peak_pitch_deg,peak_activation.extensor,ripple_activation.extensor \
   --out "$out/sobol_gpu_braking" --force
 t1=$(date +%s.%N)
-"$py" - "$out" "$t0 $t1" "$N" "$card" <<'PY'
+"$py" - "$out" "$t0 $t1" "$N" "$card" "$root" <<'PY'
 import datetime, json, sys
 from pathlib import Path
-sys.path.insert(0, "benchmarks")
+root = Path(sys.argv[5])
+sys.path.insert(0, str(root / "benchmarks"))
 from native_rate import native
 from mjx_rider import model as M, scenarios as sc
 out, n, card = Path(sys.argv[1]), int(sys.argv[3]), sys.argv[4]
 t0, t1 = map(float, sys.argv[2].split())
 wall = t1 - t0
-d = len(json.load(open("experiments/sensitivity/spec_sobol.json"))["free"])
+d = len(json.load(open(root / "experiments/sensitivity/spec_sobol.json"))["free"])
 model = M.load()
 scen = sc.get("braking_0.4g", model.dt)
 rollouts = n * (d + 2)
