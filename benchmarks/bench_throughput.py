@@ -4,6 +4,7 @@ a user would otherwise use (native MuJoCo stepping the same MJCF on all CPU core
 
     python benchmarks/bench_throughput.py [--batches 1,256,4096,16384,65536]
         [--grad-batches 1,64,256,1024] [--paper 10000] [--horizon 2.0] [--out DIR]
+        [--before 4096] [--variants mjx,kinematics,armature]
 
 Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
 ``throughput_forward.png`` / ``throughput_gradient.png``):
@@ -17,7 +18,13 @@ Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
   names how the traced reverse pass came (``mjx_rider.aot``): ``loaded`` from the cache
   directory's saved export, ``exported`` (traced now and saved) or ``jit``.
 * ``paper``: ``--paper`` parameter sets x the 4 paper scenarios (sled, circle, braking 0.2 /
-  0.4 g: 9 s at the model's step, padded), wall time compile included (the issue's 60 s mark).
+  0.4 g at the model's step, padded to the longest), wall time compile included (the issue's
+  60 s mark), once per ``--paper-seconds`` length: 8 s (the issue's; lead-in counted) and 0,
+  the whole scenarios (9 s).
+* ``forward (before: V)``: with ``--before N,...``, the forward row again for each code state
+  ``V`` of ``--variants`` (``VARIANTS``: the step before each change of
+  ``mjx_rider.kinematics``, cumulative, ``mjx`` being MJX's own stages): the before/after rows
+  of those changes on the same device in the same run.
 * ``native``: MuJoCo's C stepping (``native_rate.py``: ``mujoco.rollout``, one ``MjData`` per
   thread; one core, then all host cores) of the same MJCF, **physics only**: zero controls, so
   no controller, muscle or passive forces are computed in the loop (those live in JAX); steps/s
@@ -29,11 +36,13 @@ Every row names the device, card, versions, batch, horizon, dt and the command.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import csv
 import datetime
 import signal
 import sys
 import time
+import types
 from pathlib import Path
 
 import jax
@@ -88,6 +97,43 @@ def _lean(batch):
     return peak
 
 
+# the code states before each change of mjx_rider.kinematics, cumulative (--variants)
+VARIANTS = {
+    "mjx": "mjx's own fwd_position / fwd_velocity / kinematics (before 2026-12-22)",
+    "kinematics": "+ body frames once per body; mjx's tendon stage and armature terms",
+    "armature": "+ no zero tendon-armature terms; mjx's tendon stage and xfrc_applied sum",
+}
+
+
+@contextlib.contextmanager
+def variant(name: str):
+    """The step as it was before the changes after ``name`` (``VARIANTS``)."""
+    import functools
+
+    from mujoco import mjx
+
+    from mjx_rider import kinematics as K
+
+    if name == "mjx":
+        ns = types.SimpleNamespace(fwd_position=lambda m, d, pl: mjx.fwd_position(m, d),
+                                   fwd_velocity=lambda m, d, pl: mjx.fwd_velocity(m, d),
+                                   fwd_acceleration=lambda m, d, pl: mjx.fwd_acceleration(m, d),
+                                   kinematics=mjx.kinematics, plan=K.plan, Plan=K.Plan)
+    else:
+        opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True),
+                "armature": dict(lean_tendons=False, xfrc=True)}[name]
+        ns = types.SimpleNamespace(**{k: getattr(K, k) for k in ("fwd_position", "fwd_velocity",
+                                                                  "fwd_acceleration",
+                                                                  "kinematics", "Plan")},
+                                   plan=functools.partial(K.plan, **opts))
+    saved = rollout.kinematics
+    rollout.kinematics = ns
+    try:
+        yield
+    finally:
+        rollout.kinematics = saved
+
+
 def forward(model, scen, n: int, device) -> dict:
     batch = make_batch(model, [scen], rollout.Settings(), mode="vmap")
     pb = random_params(n, seed=n)
@@ -140,8 +186,10 @@ def gradient(model, scen, n: int, device) -> dict:
             "status_ok": int(np.isfinite(np.asarray(values)).sum())}
 
 
-def paper(model, n: int, device) -> dict:
+def paper(model, n: int, device, seconds: float | None = None) -> dict:
     scens = [sc.get(k, model.dt) for k in ("sled", "circle", "braking_0.2g", "braking_0.4g")]
+    if seconds:  # the issue's mark is 8 s; the scenarios run 9 s (lead-in counted)
+        scens = [s.truncated(seconds) for s in scens]
     t0 = time.perf_counter()
     batch = make_batch(model, scens, rollout.Settings(), mode="vmap")
     res = batch.run(random_params(n, seed=1), _lean(batch), progress=False, devices=[device])
@@ -192,8 +240,10 @@ def _plots(rows, out: Path) -> None:
         if not rs:
             continue
         fig, ax = plt.subplots(figsize=(6, 4))
-        ax.loglog([r["batch"] for r in rs], [r["rate"] for r in rs], "o-",
-                  label=f"{rs[0]['card']} (MJX)")
+        for label in dict.fromkeys(r["kind"] for r in rs):  # one line per kind, in order
+            own = [r for r in rs if r["kind"] == label]
+            ax.loglog([r["batch"] for r in own], [r["rate"] for r in own], "o-",
+                      label=f"{rs[0]['card']}: {label}")
         nat = [r for r in rows if r["kind"].startswith("native") and "all cores" in r["kind"]]
         if kind == "forward" and nat:
             ax.axhline(nat[0]["rate"], color="k", ls="--", label=f"native C, {nat[0]['card']}")
@@ -211,9 +261,13 @@ def main(argv=None) -> int:
     ap.add_argument("--batches", default="1,256,4096,16384,65536")
     ap.add_argument("--grad-batches", default="1,64,256,1024")
     ap.add_argument("--paper", type=int, default=10000, help="parameter sets (0: skip)")
+    ap.add_argument("--paper-seconds", default="8,0",
+                    help="scenario lengths of the paper rows, s (0: the whole 9 s scenarios)")
     ap.add_argument("--horizon", type=float, default=2.0, help="s after a 0.2 s lead-in")
     ap.add_argument("--native-batch", type=int, default=256)
     ap.add_argument("--out", default=str(HERE / "results"))
+    ap.add_argument("--before", default="", help="batches to time in each --variants state too")
+    ap.add_argument("--variants", default="mjx,kinematics,armature")
     a = ap.parse_args(argv)
     setup_jax(x64=False)  # the commands' compilation cache ($MJX_RIDER_JAX_CACHE), float32
     model = M.load()
@@ -231,19 +285,26 @@ def main(argv=None) -> int:
         for threads, worlds in ((1, 16), (None, a.native_batch)):  # one core, then every core
             rows.append({**base, **native(model.mj, scen.steps, worlds, threads)})
             _append(rows[-1], out)
-        jobs = [("forward", int(n)) for n in a.batches.split(",") if n] + \
+        jobs = [(f"before:{v}", int(n)) for v in a.variants.split(",") if v
+                for n in a.before.split(",") if n] + \
+               [("forward", int(n)) for n in a.batches.split(",") if n] + \
                [("gradient", int(n)) for n in a.grad_batches.split(",") if n]
         for kind, n in jobs:
             try:
-                r = forward(model, scen, n, device) if kind == "forward" else \
-                    gradient(model, scen, n, device)
+                if kind.startswith("before:"):
+                    with variant(kind.split(":")[1]):
+                        r = forward(model, scen, n, device)
+                    r["kind"] = f"forward (before: {kind.split(':')[1]})"
+                else:
+                    r = forward(model, scen, n, device) if kind == "forward" else \
+                        gradient(model, scen, n, device)
             except Exception as e:  # out of memory at the largest batches: say so, go on
                 print(f"{kind} batch {n}: {type(e).__name__}: {str(e)[:200]}", flush=True)
                 continue
             rows.append({**base, **r})
             _append(rows[-1], out)
-        if a.paper:
-            rows.append({**base, **paper(model, a.paper, device)})
+        for secs in [float(x) for x in a.paper_seconds.split(",") if x] if a.paper else []:
+            rows.append({**base, **paper(model, a.paper, device, secs or None)})
             _append(rows[-1], out)
     finally:
         if rows:

@@ -5,11 +5,14 @@
 For a rollout of ``--steps`` steps of the 1.7 g sled (one world, model closed over, as
 ``mjx_rider.batch`` does): compile, a first and a second run (each printed with the seconds since
 process start as soon as it ends: a hang shows where), then one run under ``jax.profiler.trace``.
-The trace is read back with ``jax.profiler.ProfileData`` and its events are summed per name on
-the device planes (``/device:GPU:N``: one event per kernel launch) or, on a CPU, on the host's XLA
-threads. Printed: the device time of the traced run against its wall time, and the ``--top``
-kernels by total time with their launch count and share. Written to ``DIR``: ``kernels.csv``
-(every kernel) and the raw trace.
+The trace is read back with ``jax.profiler.ProfileData`` and its events are summed per HLO
+instruction on the device planes (``/device:GPU:N``: one event per kernel launch) or, on a CPU,
+on the host's XLA threads. Printed: the device time of the traced run against its wall time, the
+device time per step of each stage (the named scopes in the kernels' op names:
+``mjx_rider.kinematics``' and ``rollout._step``'s, and ``mjx``'s own ``euler`` ...) and the
+``--top`` kernels by total time with their launch count, share and stage. Written to ``DIR``:
+``kernels.csv`` (every kernel, its stage and op name), ``stages.csv``, ``hlo.txt.gz`` (the
+optimized program) and the raw trace.
 
 A step is ~100 launches of a few microseconds each on a GPU; a kernel whose share dwarfs the rest
 is the pathology the 2026-12-15 H100 runs met (benchmarks/results/gpu_2026-12-15.md).
@@ -21,6 +24,8 @@ import argparse
 import collections
 import csv
 import glob
+import gzip
+import re
 import sys
 import time
 from pathlib import Path
@@ -46,12 +51,35 @@ def kernel_table(xplane: str) -> tuple[list[tuple[str, int, float]], float, str]
             if where == "device" and "stream" not in line.name.lower():
                 continue  # the device's stream lines hold the kernels
             for ev in line.events:
-                if ev.name.startswith("ThreadpoolListener"):
+                if ev.name.startswith(("ThreadpoolListener", "ThunkExecutor")):  # wrappers
                     continue
-                count[ev.name] += 1
-                total[ev.name] += ev.duration_ns * 1e-9
+                op = dict(ev.stats).get("hlo_op") if hasattr(ev, "stats") else None
+                key = str(op) if op else ev.name  # the HLO instruction the kernel runs
+                count[key] += 1
+                total[key] += ev.duration_ns * 1e-9
     rows = sorted(((k, count[k], total[k]) for k in total), key=lambda r: -r[2])
     return rows, sum(total.values()), f"{where}: " + ", ".join(pl.name for pl in planes)
+
+
+# the stages of a step, by the named scopes in its op names (mjx's own and mjx_rider's)
+STAGES = ("kinematics", "com_pos", "tendon", "crb", "transmission", "fwd_velocity",
+          "fwd_actuation", "fwd_acceleration", "euler", "plant", "status", "record")
+_OP = re.compile(r'^\s*(?:ROOT )?%([\w.\-]+) = .*?metadata=\{op_name="([^"]*)"')
+
+
+def op_names(hlo_text: str) -> dict[str, str]:
+    """HLO instruction name -> its op name (the JAX name stack) in an optimized module."""
+    return {m.group(1): m.group(2) for m in map(_OP.match, hlo_text.splitlines()) if m}
+
+
+def stage_of(op_name: str | None) -> str:
+    """The innermost known stage in an op name's scope path, else 'other'."""
+    parts = (op_name or "").split("/")
+    for part in reversed(parts):
+        for st in STAGES:
+            if part == st or part.startswith(st + "("):
+                return st
+    return "loop/other" if "while" in parts else "outside the step loop"
 
 
 def main(argv=None) -> int:
@@ -93,16 +121,32 @@ def main(argv=None) -> int:
     say(f"{n} steps: traced run {wall:.4f} s (tracing included)")
     xplane = sorted(glob.glob(str(out / "trace" / "**" / "*.xplane.pb"), recursive=True))[-1]
     rows, busy, where = kernel_table(xplane)
+    text = comp.as_text()
+    ops = op_names(text)
+    with gzip.open(out / "hlo.txt.gz", "wt") as f:  # the program the kernels came from
+        f.write(text)
+    by_stage = collections.Counter()
+    for name, _, sec in rows:
+        by_stage[stage_of(ops.get(name))] += sec
     say(f"read {where}; {len(rows)} kernels, {sum(r[1] for r in rows)} launches, "
         f"{busy:.4f} s summed ({1e6 * busy / n:.1f} us/step)")
     with open(out / "kernels.csv", "w", newline="") as f:
         w = csv.writer(f)
-        w.writerow(["kernel", "launches", "total_s", "share"])
+        w.writerow(["kernel", "launches", "total_s", "share", "stage", "op_name"])
         for name, c, s in rows:
-            w.writerow([name, c, f"{s:.6g}", f"{s / busy:.4f}" if busy else ""])
+            w.writerow([name, c, f"{s:.6g}", f"{s / busy:.4f}" if busy else "",
+                        stage_of(ops.get(name)), ops.get(name, "")])
+    print(f"{'stage':24s} {'us/step':>10s} {'share':>6s}")
+    with open(out / "stages.csv", "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(["stage", "us_per_step", "share"])
+        for st, sec in by_stage.most_common():
+            w.writerow([st, f"{1e6 * sec / n:.2f}", f"{sec / busy:.4f}" if busy else ""])
+            print(f"{st:24s} {1e6 * sec / n:10.1f} {sec / busy if busy else 0:6.1%}")
     print(f"{'kernel':60s} {'launches':>8s} {'total ms':>10s} {'share':>6s}")
     for name, c, s in rows[: a.top]:
-        print(f"{name[:60]:60s} {c:8d} {1e3 * s:10.3f} {s / busy if busy else 0:6.1%}")
+        print(f"{name[:60]:60s} {c:8d} {1e3 * s:10.3f} {s / busy if busy else 0:6.1%} "
+              f"{stage_of(ops.get(name))}")
     return 0
 
 

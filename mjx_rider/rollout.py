@@ -6,6 +6,9 @@ current tendon lengths and velocities without a second forward pass::
     fwd_position -> fwd_velocity -> [sensors, controller, activation, Hill muscles, passive neck,
     vehicle drive]  -> fwd_actuation -> fwd_acceleration -> Euler
 
+(``fwd_position`` / ``fwd_velocity`` are :mod:`mjx_rider.kinematics`' leaner versions of
+MJX's: the same stages, the same results.)
+
 The bracket is :func:`mjx_rider.plant.plant_step`, the one definition of the plant that the
 native-MuJoCo oracle test calls too. Before the scan, the head body of the ``mjx.Model`` gets
 the parameter set's helmet (:func:`mjx_rider.helmet.apply`: mass, centre of mass and inertia
@@ -34,7 +37,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from mjx_rider import helmet, passive, plant
+from mjx_rider import helmet, kinematics, passive, plant
 from mjx_rider.model import RiderModel
 from mjx_rider.params import MAX_DELAY_S, RiderParams
 from mjx_rider.scenarios import Drive
@@ -104,6 +107,7 @@ class _Program(NamedTuple):
     nv: int
     side_mask: np.ndarray  # (2, nmus) left / right roller means
     group_mean: np.ndarray  # (nmus, 5) group means
+    plan: kinematics.Plan  # the position and velocity stages' static structure
 
 
 def _record(prog: _Program, carry: Carry, po: plant.PlantOutput, ref: plant.Reference):
@@ -127,8 +131,8 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
     """One Euler step of the rider; a world that fails is frozen at its last good state."""
     st = prog.st
     d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
-    d = mjx.fwd_position(mx, d)
-    d = mjx.fwd_velocity(mx, d)
+    d = kinematics.fwd_position(mx, d, prog.plan)  # mjx's, leaner (mjx_rider.kinematics)
+    d = kinematics.fwd_velocity(mx, d, prog.plan)
     sensors = plant.Sensors(
         d.xmat[st.head_body],
         d.ten_length,
@@ -136,22 +140,26 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
         carry.qpos,
         carry.qvel,
     )
-    ps, po = plant.plant_step(st, prog.constants, p, carry.plant, sensors, ref)
+    with jax.named_scope("plant"):  # the scopes name the stages in profiles
+        ps, po = plant.plant_step(st, prog.constants, p, carry.plant, sensors, ref)
     d = d.replace(ctrl=po.ctrl, qfrc_applied=po.qfrc_applied)
     d = mjx.fwd_actuation(mx, d)
-    d = mjx.fwd_acceleration(mx, d)
+    d = kinematics.fwd_acceleration(mx, d, prog.plan)
     d = d.replace(qacc=d.qacc_smooth)
     d = mjx.euler(mx, d)
-    new_status = _status(st, plant.neck_passive(st, p), d, ps.act)
-    bad = (carry.status > 0) | (new_status > 0)
-    status = jnp.where(carry.status > 0, carry.status, new_status)
-    fail = jnp.where((carry.status == 0) & (new_status > 0), carry.step, carry.fail_step)
+    with jax.named_scope("status"):
+        new_status = _status(st, plant.neck_passive(st, p), d, ps.act)
+        bad = (carry.status > 0) | (new_status > 0)
+        status = jnp.where(carry.status > 0, carry.status, new_status)
+        fail = jnp.where((carry.status == 0) & (new_status > 0), carry.step, carry.fail_step)
 
-    def keep(new, old):
-        return jax.tree_util.tree_map(lambda a, b: jnp.where(bad, b, a), new, old)
+        def keep(new, old):
+            return jax.tree_util.tree_map(lambda a, b: jnp.where(bad, b, a), new, old)
 
-    qpos, qvel, ps = keep((d.qpos, d.qvel, ps), (carry.qpos, carry.qvel, carry.plant))
-    return Carry(qpos, qvel, ps, status, fail, carry.step + 1), _record(prog, carry, po, ref)
+        qpos, qvel, ps = keep((d.qpos, d.qvel, ps), (carry.qpos, carry.qvel, carry.plant))
+    with jax.named_scope("record"):
+        rec = _record(prog, carry, po, ref)
+    return Carry(qpos, qvel, ps, status, fail, carry.step + 1), rec
 
 
 def _initial(prog: _Program, mx, p, drive: Drive):
@@ -162,7 +170,7 @@ def _initial(prog: _Program, mx, p, drive: Drive):
     v0 = jnp.zeros(prog.nv, dtype).at[st.v_veh].set(drive.veh_vel[0])
     q0 = q0.at[st.q_t1].set(drive.t1_drive * drive.t1_pos[0])
     d0 = mjx.make_data(mx).replace(qpos=q0, qvel=v0)
-    xmat0 = mjx.kinematics(mx, d0).xmat[st.head_body]
+    xmat0 = kinematics.kinematics(mx, d0).xmat[st.head_body]
     ang0 = plant.sensed_angles(st, xmat0, q0).at[2].set(0.0)
     carry = Carry(
         q0,
@@ -225,6 +233,7 @@ def make_rollout(
         int(model.mj.nv),
         np.stack([st.roll_left, st.roll_right]),
         st.group_mask.T / np.maximum(st.group_mask.sum(1), 1),
+        kinematics.plan(model.mj),
     )
     return functools.partial(_rollout, prog)
 

@@ -1,0 +1,38 @@
+#!/usr/bin/env bash
+# One device call (<= 560 s) after the fix of the fused quaternion chains (mjx_rider/kinematics.py):
+# issue 12's benchmark with the before/after forward pair in the same run (--before: mjx's own
+# kinematics), the forward batches, the paper batch and the 1024-set gradient with an empty
+# compilation cache; the kernel profile of a 4096-world step by stage (CUDA command buffers off,
+# so each kernel is seen); then the 1024-set gradient again in a new process, with the cache and
+# the saved reverse pass the first process left (GRAD="" skips both gradient parts).
+#
+#   [BUDGET=550] [BEFORE=4096,16384] [VARIANTS=mjx,kinematics,armature] [BATCHES=...]
+#   [PAPER=10000] [GRAD=1024] bash benchmarks/gpu_kinematics_call.sh OUT_DIR
+set -u
+out=${1:?usage: gpu_kinematics_call.sh OUT_DIR}
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/.." && pwd)
+export PYTHONPATH="$root${PYTHONPATH:+:$PYTHONPATH}" PYTHONUNBUFFERED=1
+export MJX_RIDER_JAX_CACHE=${MJX_RIDER_JAX_CACHE:-/tmp/mjx_rider_jc}
+PYTHON=${PYTHON:-python3}
+budget=${BUDGET:-550}
+t0=$SECONDS
+left() { echo $((budget - (SECONDS - t0))); }
+mkdir -p "$out"
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out/gpu.txt"
+share=7; [ -n "${GRAD-1024}" ] || share=9  # tenths of the budget for the benchmark
+echo "== throughput, before/after (limit $(( $(left) * share / 10 )) s)"
+timeout -k 5 $(( $(left) * share / 10 )) "$PYTHON" "$here/bench_throughput.py" \
+  --before "${BEFORE:-4096,16384}" --variants "${VARIANTS:-mjx,kinematics,armature}" \
+  --batches "${BATCHES:-1,4096,16384,65536}" \
+  --grad-batches "${GRAD-1024}" --paper "${PAPER:-10000}" --out "$out" 2>&1 | grep -v warp
+echo "== kernel profile, 4096 worlds, CUDA command buffers off (limit $(( $(left) / 2 )) s)"
+XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" \
+timeout -k 5 $(( $(left) / 2 )) "$PYTHON" "$here/gpu_kernel_profile.py" --batch 4096 --steps 20 \
+  --top 25 --out "$out/kernels_4096" 2>&1 | grep -v warp
+rm -rf "$out/kernels_4096/trace"  # large; kernels.csv and stages.csv hold what was read
+[ -n "${GRAD-1024}" ] || { echo "== done after $((SECONDS - t0)) s"; exit 0; }
+echo "== gradient again, new process, cache filled (limit $(left) s)"
+timeout -k 5 "$(left)" "$PYTHON" "$here/bench_throughput.py" --batches "" --grad-batches "${GRAD-1024}" \
+  --paper 0 --out "$out/second" 2>&1 | grep -v warp
+echo "== done after $((SECONDS - t0)) s"

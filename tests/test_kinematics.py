@@ -1,0 +1,211 @@
+"""mjx_rider.kinematics against native MuJoCo (float64) and against mjx's own stages.
+
+The oracle is ``mujoco.mj_forward``: body frames, site positions, tendon lengths and moment arms,
+the mass matrix, bias forces and the smooth acceleration, at random states of the rider and of a
+small test model with slide joints, a tendon whose two sites share a body and tendons of 2 to 4
+sites. Then: the structure the rewrite exists for (no fused kernel of the vmapped position stage
+writes out a long quaternion chain: ``mjx_rider.hlo.fusion_expansion``), the fall-backs to
+``mjx`` (geometric wrapping, tendon armature, ``xfrc_applied``), and the refusal of other joints.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import mujoco
+import numpy as np
+import pytest
+from mujoco import mjx
+
+from mjx_rider import hlo
+from mjx_rider import kinematics as K
+from mjx_rider import model as M
+
+SMALL = """
+<mujoco>
+  <option timestep="0.001"><flag contact="disable" constraint="disable"/></option>
+  <worldbody>
+    <site name="w0" pos="0.1 0.2 0.3"/>
+    <body name="cart">
+      <joint name="x" type="slide" axis="1 0 0"/>
+      <joint name="z" type="slide" axis="0 0 1"/>
+      <geom type="box" size=".1 .1 .1" mass="2"/>
+      <site name="c0" pos="0.1 0 0"/>
+      <site name="c1" pos="0 0.1 0.05"/>
+      <body name="arm" pos="0 0 0.2" quat="0.9 0.1 0.3 0.2">
+        <joint name="h1" type="hinge" axis="0 1 0" pos="0 0 -0.05"/>
+        <joint name="h2" type="hinge" axis="1 0 1"/>
+        <geom type="capsule" fromto="0 0 0 0 0 0.3" size="0.03" mass="1"/>
+        <site name="a0" pos="0.02 0 0.1"/>
+        <site name="a1" pos="-0.02 0.01 0.25"/>
+        <body name="hand" pos="0 0 0.3">
+          <joint name="h3" type="hinge" axis="0 0 1"/>
+          <geom type="sphere" size="0.05" mass="0.5" pos="0.05 0 0"/>
+          <site name="h0" pos="0.05 0.02 0"/>
+        </body>
+      </body>
+    </body>
+  </worldbody>
+  <tendon>
+    <spatial name="t0"><site site="w0"/><site site="c0"/><site site="a0"/><site site="h0"/></spatial>
+    <spatial name="same_body"><site site="c0"/><site site="c1"/></spatial>
+    <spatial name="t2"><site site="c1"/><site site="a1"/><site site="h0"/></spatial>
+  </tendon>
+  <actuator>
+    <motor tendon="t0" gear="2"/><motor tendon="t2"/><motor joint="h1"/>
+  </actuator>
+</mujoco>
+"""
+
+
+def _states(mj: mujoco.MjModel, n: int, seed: int):
+    rng = np.random.default_rng(seed)
+    q = mj.qpos0 + rng.normal(0.0, 0.4, (n, mj.nq))
+    v = rng.normal(0.0, 2.0, (n, mj.nv))
+    u = rng.normal(0.0, 1.0, (n, mj.nu))
+    return q, v, u
+
+
+def _native(mj: mujoco.MjModel, q, v, u) -> dict:
+    d = mujoco.MjData(mj)
+    d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+    mujoco.mj_forward(mj, d)
+    qm = np.zeros((mj.nv, mj.nv))
+    mujoco.mj_fullM(mj, d, qm)
+    ten_j = np.zeros((mj.ntendon, mj.nv))  # MuJoCo keeps the tendon Jacobian sparse
+    for t in range(mj.ntendon):
+        a, n = mj.ten_J_rowadr[t], mj.ten_J_rownnz[t]
+        ten_j[t, mj.ten_J_colind[a : a + n]] = d.ten_J[a : a + n]
+    return {
+        "xpos": d.xpos.copy(),
+        "xmat": d.xmat.reshape(-1, 3, 3).copy(),
+        "xaxis": d.xaxis.copy(),
+        "xanchor": d.xanchor.copy(),
+        "site_xpos": d.site_xpos.copy(),
+        "ten_length": d.ten_length.copy(),
+        "ten_J": ten_j,
+        "M": qm,
+        "qfrc_bias": d.qfrc_bias.copy(),
+        "qacc_smooth": d.qacc_smooth.copy(),
+    }
+
+
+def _ours(mj: mujoco.MjModel, mx, q, v, u) -> dict:
+    pl = K.plan(mj)
+    d = mjx.make_data(mx).replace(qpos=jnp.asarray(q), qvel=jnp.asarray(v), ctrl=jnp.asarray(u))
+    d = K.fwd_position(mx, d, pl)
+    d = K.fwd_velocity(mx, d, pl)
+    d = K.fwd_acceleration(mx, mjx.fwd_actuation(mx, d), pl)
+    return {
+        "xpos": d.xpos,
+        "xmat": d.xmat,
+        "xaxis": d.xaxis,
+        "xanchor": d.xanchor,
+        "site_xpos": d.site_xpos,
+        "ten_length": d.ten_length,
+        "ten_J": d._impl.ten_J,
+        "M": d._impl.M,
+        "qfrc_bias": d.qfrc_bias,
+        "qacc_smooth": d.qacc_smooth,
+    }
+
+
+@pytest.mark.parametrize("which", ["small", "rider"])
+def test_stages_match_native_mujoco(which):
+    mj = mujoco.MjModel.from_xml_string(SMALL) if which == "small" else M.load().mj
+    mx = mjx.put_model(mj)
+    for q, v, u in zip(*_states(mj, 3, seed=7)):
+        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u)
+        for k, w in want.items():
+            g = np.asarray(got[k])
+            scale = max(1.0, float(np.max(np.abs(w))))
+            assert np.max(np.abs(g - w)) <= 1e-9 * scale, (which, k, np.max(np.abs(g - w)))
+
+
+def test_small_model_exercises_the_cases():
+    """The test model has what the rider lacks: slide joints, a same-body segment, a tendon
+    anchored in the world, tendons of different lengths (so the padding of the sum is used)."""
+    mj = mujoco.MjModel.from_xml_string(SMALL)
+    pl = K.plan(mj)
+    assert pl.site_tendons and not pl.armature and not pl.xfrc
+    assert (pl.seg_moving == 0).sum() == 1  # c0 -> c1 on the cart
+    assert pl.ten_seg.shape == (3, 3) and (pl.ten_seg == len(pl.seg_site)).sum() == 3
+    assert {int(t) for t in mj.jnt_type} == {
+        int(mujoco.mjtJoint.mjJNT_SLIDE),
+        int(mujoco.mjtJoint.mjJNT_HINGE),
+    }
+
+
+def test_rider_stages_match_mjx_batched():
+    """vmapped over states (the suite runs float64): the same numbers as mjx's own stages."""
+    mj = M.load().mj
+    mx = mjx.put_model(mj)
+    pl = K.plan(mj)
+    q, v, u = (jnp.asarray(a) for a in _states(mj, 6, seed=3))
+    d0 = mjx.make_data(mx)
+
+    def ref(q, v, u):
+        d = mjx.fwd_velocity(mx, mjx.fwd_position(mx, d0.replace(qpos=q, qvel=v, ctrl=u)))
+        return mjx.fwd_acceleration(mx, mjx.fwd_actuation(mx, d))
+
+    def ours(q, v, u):
+        d = K.fwd_velocity(mx, K.fwd_position(mx, d0.replace(qpos=q, qvel=v, ctrl=u), pl), pl)
+        return K.fwd_acceleration(mx, mjx.fwd_actuation(mx, d), pl)
+
+    a, b = jax.jit(jax.vmap(ref))(q, v, u), jax.jit(jax.vmap(ours))(q, v, u)
+    for name in ("xpos", "xquat", "site_xpos", "ten_length", "qfrc_bias", "qfrc_actuator"):
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(), err_msg=name)
+    np.testing.assert_allclose(b._impl.ten_J, a._impl.ten_J, atol=1e-12)
+    np.testing.assert_allclose(b._impl.wrap_xpos, a._impl.wrap_xpos, atol=1e-12)
+    np.testing.assert_array_equal(b._impl.ten_wrapadr, a._impl.ten_wrapadr)
+
+
+def test_position_stage_has_no_written_out_quaternion_chain():
+    """mjx's kinematics under vmap fused the head's 9-hinge quaternion chain into kernels of
+    1.6e9 operations per element on this CPU (130 ms a step for 4 worlds); with the frames
+    materialised per body no fused kernel of the stage exceeds ~1e5 (float32 or 64 alike)."""
+    mj = M.load().mj
+    mx = mjx.put_model(mj)
+    pl = K.plan(mj)
+    d0 = mjx.make_data(mx)
+    q = jnp.asarray(np.tile(mj.qpos0, (4, 1)))
+    f = jax.jit(jax.vmap(lambda q: K.fwd_position(mx, d0.replace(qpos=q), pl).ten_length))
+    text = f.lower(q).compile().as_text()
+    worst = hlo.fusion_expansion(text, top=1)
+    assert worst and worst[0].expanded < 1e6, worst
+
+
+def test_plan_falls_back_to_mjx_where_its_shortcuts_do_not_hold():
+    wrap = SMALL.replace(
+        '<site name="h0" pos="0.05 0.02 0"/>',
+        '<site name="h0" pos="0.05 0.02 0"/><geom name="cyl" type="cylinder" '
+        'size="0.02 0.05" mass="0.1"/>',
+    )
+    wrap = wrap.replace(
+        '<site site="c1"/><site site="a1"/><site site="h0"/>',
+        '<site site="c1"/><geom geom="cyl"/><site site="h0"/>',
+    )
+    assert not K.plan(mujoco.MjModel.from_xml_string(wrap)).site_tendons
+    arm = SMALL.replace('<spatial name="t2">', '<spatial name="t2" armature="0.1">')
+    assert K.plan(mujoco.MjModel.from_xml_string(arm)).armature
+    assert K.plan(mujoco.MjModel.from_xml_string(SMALL), xfrc=True).xfrc
+
+
+def test_armature_fall_back_matches_native():
+    arm = SMALL.replace('<spatial name="t2">', '<spatial name="t2" armature="0.1">')
+    mj = mujoco.MjModel.from_xml_string(arm)
+    mx = mjx.put_model(mj)
+    q, v, u = (a[0] for a in _states(mj, 1, seed=11))
+    want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u)
+    for k in ("M", "qfrc_bias", "qacc_smooth"):
+        np.testing.assert_allclose(np.asarray(got[k]), want[k], rtol=1e-9, atol=1e-9, err_msg=k)
+
+
+def test_other_joint_types_are_refused_by_name():
+    ball = SMALL.replace(
+        '<joint name="h2" type="hinge" axis="1 0 1"/>', '<joint name="h2" type="ball"/>'
+    )
+    mx = mjx.put_model(mujoco.MjModel.from_xml_string(ball))
+    with pytest.raises(ValueError, match="hinge and slide joints only.*mjJNT_BALL"):
+        K.kinematics(mx, mjx.make_data(mx))
