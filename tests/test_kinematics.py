@@ -47,7 +47,9 @@ SMALL = """
     </body>
   </worldbody>
   <tendon>
-    <spatial name="t0"><site site="w0"/><site site="c0"/><site site="a0"/><site site="h0"/></spatial>
+    <spatial name="t0">
+      <site site="w0"/><site site="c0"/><site site="a0"/><site site="h0"/>
+    </spatial>
     <spatial name="same_body"><site site="c0"/><site site="c1"/></spatial>
     <spatial name="t2"><site site="c1"/><site site="a1"/><site site="h0"/></spatial>
   </tendon>
@@ -207,5 +209,5 @@ def test_other_joint_types_are_refused_by_name():
         '<joint name="h2" type="hinge" axis="1 0 1"/>', '<joint name="h2" type="ball"/>'
     )
     mx = mjx.put_model(mujoco.MjModel.from_xml_string(ball))
-    with pytest.raises(ValueError, match="hinge and slide joints only.*mjJNT_BALL"):
+    with pytest.raises(ValueError, match=r"hinge and slide joints only.*mjJNT_BALL"):
         K.kinematics(mx, mjx.make_data(mx))
