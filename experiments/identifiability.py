@@ -66,6 +66,8 @@ def _parse(argv):
     ap.add_argument("--steps", type=int, default=None, help="gradient steps (SIZES)")
     ap.add_argument("--lr", type=float, default=None, help="Adam learning rate (SIZES)")
     ap.add_argument("--lr-decay", type=float, default=None, help="lr factor per step (SIZES)")
+    ap.add_argument("--starts", type=int, default=1,
+                    help="gradient starts in one batched call (the given start plus draws)")
     ap.add_argument("--popsize", type=int, default=None, help="CMA-ES population (SIZES)")
     ap.add_argument("--generations", type=int, default=None, help="CMA-ES generations (SIZES)")
     ap.add_argument("--case", choices=CASES, default="full", help="see the module docstring")
@@ -334,7 +336,8 @@ def report_text(st: Study, data: Data, results: dict) -> str:
         "'std': the uncertainty the method reports (gradient: curvature at its optimum; "
         "cmaes: final search spread).", "",
         *_parameter_rows(st, data, results), "", *_summary_rows(st, results), "",
-        f"Settings: gradient {a.steps} Adam steps, lr {a.lr} x {a.lr_decay}^k; cmaes "
+        f"Settings: gradient {a.steps} Adam steps from {a.starts} start(s) in one batched call, "
+        f"lr {a.lr} x {a.lr_decay}^k; cmaes "
         f"popsize {a.popsize}, {a.generations} generations, sigma0 0.3. Command: "
         f"`python experiments/identifiability.py {' '.join(sys.argv[1:])}`.", "",
     ])
@@ -376,7 +379,8 @@ def fit_all(st: Study, data: Data, methods: list) -> str:
         rep = fit(
             st.model, data.trials, st.spec,
             SearchConfig(method, seed=a.seed, steps=a.steps, lr=a.lr, lr_decay=a.lr_decay,
-                         popsize=a.popsize, generations=a.generations, sigma0=0.3),
+                         popsize=a.popsize, generations=a.generations, sigma0=0.3,
+                         starts=a.starts),
             FitConfig(holdout=tuple(data.holdout), settings=st.settings, lead_in=data.lead_in),
             RunConfig(run, a.resume),
         )
