@@ -15,9 +15,15 @@ Every caller that runs more than one rollout (simulate, the evaluator and gradie
 * **the CPU-vs-accelerator choice** (``mode``): on an accelerator, N x M worlds are ``vmap``-ed
   in chunks with the chunk's N axis sharded over all devices (:func:`batch_devices`: the local
   ones; every process's after :func:`mjx_rider.distributed.initialize`, each process then
-  getting the full results back); on the CPU, where a ``vmap`` over parameter sets is slower
-  per world than one set at a time, the parameter sets run one per call (the M scenarios of a
-  set still ``vmap``-ed; ``mode="vmap"`` forces the sharded path on CPU devices too).
+  getting the full results back); on the CPU the parameter sets run one per call and the M
+  scenarios of a set one after the other (``lax.map``): one small program, compiled once for
+  every N. ``mode="vmap"`` forces the sharded path on CPU devices too, and
+  ``$MJX_RIDER_BATCH_MODE=vmap`` makes ``auto`` mean it for every command. Since
+  ``mjx_rider.kinematics`` removed the CPU's fused quaternion chains, ``vmap`` is faster per
+  world on a CPU too: on the 2-core CPU 8 and 24 sets run 3.1x and 1.9x faster vmapped, for
+  15-20 s more compile per batch shape (``benchmarks/cpu_batch_mode.py``, 2026-12-22). So
+  ``vmap`` pays off for long searches and ``loop`` for a few rollouts; ``auto`` still loops
+  on a CPU.
   In both the ``mjx.Model`` is closed over, not passed as an argument: XLA folds its index
   arrays into the program;
 * **chunking** from a memory estimate (:func:`estimate_world_bytes`; ``$MJX_RIDER_EVAL_MEMORY``
@@ -51,6 +57,7 @@ from mjx_rider.params import RiderParams, default_params
 from mjx_rider.scenarios import Scenario
 
 CHUNK_ENV = "MJX_RIDER_CHUNK_SIZE"
+MODE_ENV = "MJX_RIDER_BATCH_MODE"  # what mode="auto" means: auto (default), vmap or loop
 MEMORY_ENV = "MJX_RIDER_EVAL_MEMORY"
 CPU_BUDGET = 2 * 1024**3  # bytes, default memory budget on CPU
 MODES = ("auto", "vmap", "loop")
@@ -174,6 +181,14 @@ def memory_budget() -> int:
     return int(0.5 * limit) if limit else CPU_BUDGET
 
 
+def _env_mode() -> str:
+    """``$MJX_RIDER_BATCH_MODE`` (default ``auto``), checked."""
+    mode = os.environ.get(MODE_ENV, "auto") or "auto"
+    if mode not in MODES:
+        raise InputError(f"${MODE_ENV}={mode!r}: use one of {', '.join(MODES)}")
+    return mode
+
+
 def _env_chunk() -> int | None:
     env = os.environ.get(CHUNK_ENV)
     if not env:
@@ -278,7 +293,8 @@ class Batch:
 
     @property
     def loop(self) -> bool:
-        return self.mode == "loop" or (self.mode == "auto" and on_cpu())
+        mode = _env_mode() if self.mode == "auto" else self.mode
+        return mode == "loop" or (mode == "auto" and on_cpu())
 
     @property
     def world_bytes(self) -> int:
@@ -289,7 +305,7 @@ class Batch:
         """One parameter set on the M scenarios: ``Result`` with leading axis M, statuses under
         the padded-tail rule. Pure: jit / grad / vmap it."""
         drives = self.drives if drives is None else drives
-        if self.loop:  # CPU: one world after the other (module docstring: vmap is 10-60x slower)
+        if self.loop:  # CPU: one world after the other (module docstring)
             res = jax.lax.map(lambda d: self.rollout(mx, p, d), drives)
         else:
             res = jax.vmap(self.rollout, in_axes=(None, None, 0))(mx, p, drives)
@@ -447,6 +463,7 @@ def make_batch(model: RiderModel, scens: Sequence[Scenario],
     CPU, vmap on accelerators), ``vmap`` or ``loop``."""
     if mode not in MODES:
         raise InputError(f"batch mode {mode!r}: use one of {', '.join(MODES)}")
+    _env_mode()  # a bad $MJX_RIDER_BATCH_MODE fails here, not in the first run
     scens = tuple(scens)
     infos = _infos(model, scens, settings)
     n = max(max(s.steps for s in scens), pad_to or 0)

@@ -166,3 +166,24 @@ def test_status_names_nested_batch():
     assert rollout.status_names(np.array([[0, 1], [2, 0]])) == [
         "ok", "diverged", "non-finite", "ok"
     ]
+
+
+def test_batch_mode_env_sets_what_auto_means(monkeypatch):
+    """``$MJX_RIDER_BATCH_MODE`` decides ``auto`` (the CPU loops by default); an explicit mode
+    wins over it; a bad value is refused by name at ``make_batch``, before any compile."""
+    from mjx_rider.batch import MODE_ENV, make_batch
+    from mjx_rider.errors import InputError
+
+    model = load()
+    scen = [sc.sled(model.dt, lead_in=LEAD_IN).truncated(HORIZON)]
+    monkeypatch.delenv(MODE_ENV, raising=False)
+    assert make_batch(model, scen).loop == (jax.default_backend() == "cpu")
+    monkeypatch.setenv(MODE_ENV, "vmap")
+    assert not make_batch(model, scen).loop
+    assert make_batch(model, scen, mode="loop").loop
+    monkeypatch.setenv(MODE_ENV, "loop")
+    assert make_batch(model, scen).loop
+    assert not make_batch(model, scen, mode="vmap").loop
+    monkeypatch.setenv(MODE_ENV, "fast")
+    with pytest.raises(InputError, match=r"MJX_RIDER_BATCH_MODE='fast'.*auto, vmap, loop"):
+        make_batch(model, scen)
