@@ -7,10 +7,12 @@ vmapped over ``--batch`` worlds (``default_params()``) and scanned over ``--step
 the compile timed apart (ahead of time), then the first run (a first execution can cost more than
 the compile: it did on an H100, 2026-12-15), then a second, timed run:
 
-  kinematics      mjx kinematics + com_pos (body poses)
-  +tendons        + the 144 muscle paths (mjx smooth.tendon: lengths, Jacobian)
+  kinematics      mjx_rider.kinematics.kinematics + mjx com_pos (body poses)
+  +tendons        + the 76 muscle paths (kinematics.site_tendons: lengths, Jacobian)
   +mass matrix    + the rest of fwd_position (crb, factor_m, transmission, ...)
   +velocity       + fwd_velocity (com_vel, rne, tendon velocities)
+
+(the stages of ``mjx_rider.kinematics``, which the step runs: ``rollout._step``)
   +plant          + mjx_rider.plant.plant_step (controller, delay line, Hill muscles, passive neck)
   full step       + fwd_actuation, fwd_acceleration, Euler, the status check: rollout._step
 
@@ -32,9 +34,9 @@ from pathlib import Path
 import jax
 import jax.numpy as jnp
 import numpy as np
-from mujoco import mjx
 from mujoco.mjx._src import smooth
 
+from mjx_rider import kinematics as K
 from mjx_rider import model as M
 from mjx_rider import params as rp
 from mjx_rider import plant, rollout
@@ -60,16 +62,17 @@ def stage_step(level: int, prog, mx, d0, p):
             carry, _ = rollout._step(prog, mx, d0, p, carry, ref)
             return carry
         d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
-        d = smooth.com_pos(mx, smooth.kinematics(mx, d))
+        d = smooth.com_pos(mx, K.kinematics(mx, d))
         outs = [d.xpos, d.xmat]
         if level >= 1:
-            d = smooth.tendon(mx, d)
+            d = K.site_tendons(mx, d, prog.plan) if prog.plan.site_tendons else \
+                smooth.tendon(mx, d)
             outs = [d.xmat, d.ten_length]
         if level >= 2:
-            d = mjx.fwd_position(mx, d0.replace(qpos=carry.qpos, qvel=carry.qvel))
+            d = K.fwd_position(mx, d0.replace(qpos=carry.qpos, qvel=carry.qvel), prog.plan)
             outs = [d.ten_length, d._impl.qLD]
         if level >= 3:
-            d = mjx.fwd_velocity(mx, d)
+            d = K.fwd_velocity(mx, d, prog.plan)
             outs = [d.ten_length, d.qfrc_bias]
         if level >= 4:
             sensors = plant.Sensors(d.xmat[st.head_body], d.ten_length,

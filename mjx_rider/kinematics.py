@@ -30,7 +30,7 @@ three changes, each checked against ``mjx`` and native MuJoCo (``tests/test_kine
    ``xfrc_applied`` (:func:`fwd_acceleration`).
 
 :func:`plan` reads the static structure these need from the host ``MjModel``; hinge and slide
-joints only (what the rider has), any other joint type is refused.
+joints only and no mocap bodies (what the rider has): anything else is refused.
 """
 
 from __future__ import annotations
@@ -49,7 +49,8 @@ _SITE = int(mujoco.mjtWrap.mjWRAP_SITE)
 
 
 class Plan(NamedTuple):
-    """Static structure of the position and velocity stages (NumPy, closed over)."""
+    """Static structure of the position, velocity and acceleration stages (NumPy, closed
+    over)."""
 
     site_tendons: bool  # every tendon a chain of sites: site_tendons() instead of mjx's
     armature: bool  # some tendon has armature: mjx's tendon_armature / tendon_bias run
@@ -107,7 +108,10 @@ def _static(x) -> np.ndarray:
 
 
 def check_joints(m: mjx.Model) -> None:
-    """Raise ValueError unless every joint of ``m`` is a hinge or a slide."""
+    """Raise ValueError unless every joint of ``m`` is a hinge or a slide and no body is a
+    mocap body (what :func:`kinematics` handles)."""
+    if m.nmocap:
+        raise ValueError(f"mjx_rider.kinematics handles no mocap bodies; the model has {m.nmocap}")
     bad = sorted({int(t) for t in _static(m.jnt_type)} - {_HINGE, _SLIDE})
     if bad:
         names = [mujoco.mjtJoint(t).name for t in bad]
