@@ -94,47 +94,63 @@ def export_dir() -> Path | None:
 
 
 def cached(
-    fn: Callable, args: tuple, *, key_fn: Callable, tag: str = "", directory: Path | None = None
+    fn: Callable,
+    args: tuple,
+    *,
+    key_fn: Callable,
+    tag: str = "",
+    directory: Path | None = None,
+    shardings: tuple | None = None,
 ) -> tuple[Callable, str]:
     """``(program, how)``: ``fn`` (flat array arguments, a tuple of arrays out) for arguments
     shaped like ``args``, loaded from its saved export (``how == "loaded"``), exported and saved
     now (``"exported"``), or plainly jitted (``"jit"``: no cache directory, or export failed).
-    ``key_fn`` is the cheap forward function whose jaxpr keys the program (see the module)."""
+    ``key_fn`` is the cheap forward function whose jaxpr keys the program (see the module).
+    ``shardings``: ``(in_shardings, out_shardings)`` of the program (``jax.jit``'s), for a
+    program spread over several devices; they and the device count enter the key."""
+    ins, outs = shardings if shardings is not None else (None, None)
+
+    def jit(f):
+        return jax.jit(f) if shardings is None else jax.jit(f, in_shardings=ins, out_shardings=outs)
+
     directory = directory if directory is not None else export_dir()
     if directory is None:
-        return jax.jit(fn), "jit"
+        return jit(fn), "jit"
+    name = tag or "program"
+    if shardings is not None:
+        tag = f"{tag}|{len(ins[0].device_set)} devices|{ins!r}|{outs!r}"
     key = digest(key_fn, args, tag)
-    path = Path(directory) / f"{tag or 'program'}-{key[:32]}.jaxexport"
+    path = Path(directory) / f"{name}-{key[:32]}.jaxexport"
     if path.exists():
         try:
             exp = jax.export.deserialize(bytearray(path.read_bytes()))
-            return jax.jit(exp.call), "loaded"
+            return jit(exp.call), "loaded"
         except Exception as e:  # a damaged or foreign file: export afresh below
             log.warning(
                 "mjx_rider.aot: %s unreadable (%s: %s); exporting again", path, type(e).__name__, e
             )
     try:
-        exp = jax.export.export(jax.jit(fn))(*args)
+        exp = jax.export.export(jit(fn))(*args)
     except Exception as e:
         log.warning(
             "mjx_rider.aot: %s not exported (%s: %s); plain jit, traced every run",
-            tag or "program",
+            name,
             type(e).__name__,
             str(e)[:300],
         )
-        return jax.jit(fn), "jit"
+        return jit(fn), "jit"
     try:
         data = exp.serialize()
     except Exception as e:  # e.g. flatbuffers missing: use this trace, save nothing
         log.warning(
             "mjx_rider.aot: %s not saved (%s: %s); traced again next run",
-            tag or "program",
+            name,
             type(e).__name__,
             str(e)[:300],
         )
-        return jax.jit(exp.call), "exported, not saved"
+        return jit(exp.call), "exported, not saved"
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_suffix(f".tmp{os.getpid()}")
     tmp.write_bytes(bytes(data))
     os.replace(tmp, path)  # atomic: a concurrent reader sees the old state or the whole file
-    return jax.jit(exp.call), "exported"
+    return jit(exp.call), "exported"

@@ -182,9 +182,11 @@ class Evaluator:
 
     def value_and_grad_batch(self, spec, *, penalty: float = DEFAULT_PENALTY):
         """``z_batch -> (values, grads, aux)`` over N parameter sets in one call (the smooth
-        objective; for long horizons build the evaluator with ``Settings(checkpoint=True)``)."""
+        objective; for long horizons build the evaluator with ``Settings(checkpoint=True)``).
+        In one process with several devices (``options.devices``, default all local ones) the
+        sets are spread over them (``jax.sharding``; N padded to a multiple of their count)."""
         return _value_and_grad_batch(spec, self.batch, self.objective, self.references,
-                                     self.weights, penalty)
+                                     self.weights, penalty, self.options.devices)
 
 
 def make_evaluator(
@@ -273,10 +275,25 @@ def _loss_fn_single(spec, batch: Batch, objective, refs, w, penalty, report_inf,
     return f
 
 
-def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty):
+def _grad_shardings(devices, n_leaves: int):
+    """``(n_devices, (in, out) shardings)`` that spread the sets' axis over ``devices`` (default
+    the local ones), or ``(1, None)``: one device, or a multi-process program (whose arrays would
+    have to be assembled from every process's part: not done here)."""
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    devs = list(devices) if devices is not None else jax.local_devices()
+    if len(devs) < 2 or jax.process_count() > 1:
+        return 1, None
+    mesh = Mesh(np.asarray(devs), ("sets",))
+    sets, rep = NamedSharding(mesh, PartitionSpec("sets")), NamedSharding(mesh, PartitionSpec())
+    return len(devs), ((sets,) + (rep,) * n_leaves, (sets,) * 5)
+
+
+def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devices=None):
     """``z_batch (N, dim) -> (values (N,), grads (N, dim), SingleAux batch)``: ``vmap`` of
     ``value_and_grad`` over parameter sets in one compiled call (many starts / candidates of a
-    gradient fit at once; the reported value is +inf for a failed world, its gradient finite)."""
+    gradient fit at once; the reported value is +inf for a failed world, its gradient finite),
+    the sets spread over several local devices where there are (:func:`_grad_shardings`)."""
     core = _core(spec, batch, objective, w, penalty, True)
     vg = jax.vmap(jax.value_and_grad(core, has_aux=True), in_axes=(0, None, None))
     leaves, tree = jax.tree.flatten((batch.drives, refs))
@@ -289,16 +306,25 @@ def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty):
         return jax.vmap(core, in_axes=(0, None, None))(z, *jax.tree.unflatten(tree, leaves))
 
     programs = {}
+    n_dev, shardings = _grad_shardings(devices, len(leaves))
 
     def f(z_batch):
         z = jnp.asarray(z_batch)
+        n = z.shape[0]
+        if n % n_dev:  # pad to a multiple of the devices with copies of the last set
+            z = jnp.concatenate([z, jnp.repeat(z[-1:], n_dev - n % n_dev, axis=0)])
+        args = (z, *leaves)
+        if shardings is not None:
+            args = tuple(jax.device_put(a, s) for a, s in zip(args, shardings[0], strict=True))
         if (z.shape, z.dtype) not in programs:
-            programs[z.shape, z.dtype] = aot.cached(flat, (z, *leaves), key_fn=forward,
-                                                    tag="value_and_grad_batch")
-        value, grad, *aux = programs[z.shape, z.dtype][0](z, *leaves)
+            programs[z.shape, z.dtype] = aot.cached(flat, args, key_fn=forward,
+                                                    tag="value_and_grad_batch",
+                                                    shardings=shardings)
+        value, grad, *aux = (x[:n] for x in programs[z.shape, z.dtype][0](*args))
         return value, grad, SingleAux(*aux)
 
     f.programs = programs  # (shape, dtype) -> (program, how it came: loaded / exported / jit)
+    f.n_devices = n_dev
     return f
 
 

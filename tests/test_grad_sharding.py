@@ -1,0 +1,44 @@
+"""The batched gradient (``Evaluator.value_and_grad_batch``) spread over a process's devices.
+
+A subprocess (``tests/_grad_sharding_worker.py``) with 2 CPU devices
+(``--xla_force_host_platform_device_count=2``) computes ``value_and_grad`` of a short sled
+objective for 3 parameter sets: with the sets spread over both devices (``jax.sharding``; 3
+padded to 4, the padding cut off), exported by ``mjx_rider.aot`` with its shardings; again from
+that saved export in a new evaluator; and on one device. All three must agree to float64
+round-off, the spread ones must report 2 devices and hold their results on both, and the
+statuses must be the same. ~3 min on 2 cores (two reverse-mode compiles): slow.
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+WORKER = Path(__file__).with_name("_grad_sharding_worker.py")
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.mark.slow
+def test_value_and_grad_batch_spread_over_two_devices_equals_one(tmp_path):
+    env = {**os.environ, "JAX_PLATFORMS": "cpu", "PYTHONPATH": str(ROOT),
+           "XLA_FLAGS": "--xla_force_host_platform_device_count=2"}
+    out = tmp_path / "grads.npz"
+    run = subprocess.run([sys.executable, str(WORKER), str(out)], env=env, cwd=tmp_path,
+                         capture_output=True, text=True, timeout=900)
+    assert run.returncode == 0, run.stderr[-3000:]
+    r = np.load(out)
+    assert int(r["two_devices"]) == 2 and int(r["one_devices"]) == 1
+    assert int(r["two_spread"]) == 2 and int(r["again_spread"]) == 2 and int(r["one_spread"]) == 1
+    assert str(r["two_how"]) == "exported" and str(r["again_how"]) == "loaded"
+    np.testing.assert_array_equal(r["again_values"], r["two_values"])
+    np.testing.assert_array_equal(r["again_grads"], r["two_grads"])
+    assert r["two_values"].shape == (3,) and r["two_grads"].shape == (3, 2)
+    np.testing.assert_array_equal(r["two_status"], r["one_status"])
+    np.testing.assert_allclose(r["two_values"], r["one_values"], rtol=1e-10)
+    np.testing.assert_allclose(r["two_grads"], r["one_grads"], rtol=1e-8, atol=1e-12)
+    assert np.all(np.isfinite(r["two_grads"])) and np.any(r["two_grads"] != 0)
