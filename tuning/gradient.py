@@ -6,7 +6,8 @@ Generic over the loss: ``loss_single(z: (dim,)) -> scalar`` must be differentiab
 :func:`descent` is the optimiser as a pure pair (:class:`tuning.driver.Algorithm`):
 ``init(z0s) -> GradientState`` and ``step(state) -> (state, history_row)``. One step optimises
 ``S`` starting points at once: ``vmap`` over starts of ``value_and_grad(loss_single)`` followed
-by a per-start optax update (``clip_by_global_norm`` is therefore per start).
+by a per-start optax update (``clip_by_global_norm`` is therefore per start). With several
+local devices the starts are spread over them (:func:`spread`, ``jax.sharding``).
 :func:`gradient_fit` runs it with the checkpointed driver (:func:`tuning.driver.run`: manifest,
 checkpoints, ``history.csv``, resume, progress bar) and summarises the final state.
 
@@ -222,6 +223,21 @@ def _row(state: GradientState, loss, ok, gnorm, lr_mult) -> tuple[GradientState,
     return totals, row
 
 
+def spread(starts: dict) -> dict:
+    """The starts' state spread over this process's local devices along the starts axis
+    (``jax.sharding``), so the jitted update runs each device's share of the starts; as it is
+    with one device, in a multi-process program, or where the number of starts is not a
+    multiple of the device count. Placing an already spread state again costs nothing."""
+    devs = jax.local_devices()
+    n = jax.tree.leaves(starts)[0].shape[0]
+    if len(devs) < 2 or jax.process_count() > 1 or n % len(devs):
+        return starts
+    from jax.sharding import Mesh, NamedSharding, PartitionSpec
+
+    where = NamedSharding(Mesh(np.asarray(devs), ("starts",)), PartitionSpec("starts"))
+    return jax.tree.map(lambda x: jax.device_put(x, where), starts)
+
+
 def descent(loss_single: Callable[[jax.Array], jax.Array],
             options: GradientOptions | None = None) -> driver.Algorithm:
     """The NaN-safe multi-start optax optimiser as a pure ``init`` / ``step`` pair.
@@ -243,10 +259,10 @@ def descent(loss_single: Callable[[jax.Array], jax.Array],
                   "n_failed": jnp.zeros((S,), jnp.int32), "best_z": p,
                   "best_loss": jnp.full((S,), jnp.inf, dtype)}
         starts = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)), starts)  # strong dtypes
-        return GradientState(starts, np.int64(0), np.float64(math.inf), np.int64(0))
+        return GradientState(spread(starts), np.int64(0), np.float64(math.inf), np.int64(0))
 
     def step(state: GradientState):
-        starts, (loss, ok, gnorm) = update(state.starts)
+        starts, (loss, ok, gnorm) = update(spread(state.starts))  # (a resumed state: again)
         starts = _strong(starts)
         totals, row = _row(state, loss, ok, gnorm, starts["lr_mult"])
         return GradientState(starts, *totals), row
