@@ -4,7 +4,7 @@ a user would otherwise use (native MuJoCo stepping the same MJCF on all CPU core
 
     python benchmarks/bench_throughput.py [--batches 1,256,4096,16384,65536]
         [--grad-batches 1,64,256,1024] [--paper 10000] [--horizon 2.0] [--out DIR]
-        [--before 4096] [--variants mjx,kinematics,armature]
+        [--before 4096] [--variants mjx,kinematics,armature] [--devices 1]
 
 Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
 ``throughput_forward.png`` / ``throughput_gradient.png``):
@@ -30,7 +30,10 @@ Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
   no controller, muscle or passive forces are computed in the loop (those live in JAX); steps/s
   over the same horizon.
 
-Every row names the device, card, versions, batch, horizon, dt and the command.
+``--devices K`` spreads every row's batch over the first K local devices (the batch layer's
+sharded chunks; the batched gradient's sets): run it with 1 and then 2 on a 2-GPU machine for
+issue 12's scaling rows (the kind says ``[K devices]``; the device and card columns name the
+first). Every row names the device, card, versions, batch, horizon, dt and the command.
 """
 
 from __future__ import annotations
@@ -134,11 +137,16 @@ def variant(name: str):
         rollout.kinematics = saved
 
 
-def forward(model, scen, n: int, device) -> dict:
+def _label(kind: str, devs) -> str:
+    return kind if len(devs) == 1 else f"{kind} [{len(devs)} devices]"
+
+
+def forward(model, scen, n: int, devs) -> dict:
+    device = devs[0]
     batch = make_batch(model, [scen], rollout.Settings(), mode="vmap")
     pb = random_params(n, seed=n)
     reduce = _lean(batch)
-    opts = dict(chunk_size=n, progress=False, devices=[device])
+    opts = dict(chunk_size=n, progress=False, devices=list(devs))
     t0 = time.perf_counter()
     batch.run(pb, reduce, **opts)  # compile (ahead of time, timed apart) + first run
     first = time.perf_counter() - t0
@@ -147,14 +155,16 @@ def forward(model, scen, n: int, device) -> dict:
     run_s = time.perf_counter() - t0
     steps = batch.steps
     compile_s = sum(batch.compile_seconds.values())
-    return {"kind": "forward", "batch": n, "worlds": n, "steps": steps, "dt": model.dt,
+    return {"kind": _label("forward", devs), "batch": n, "worlds": n, "steps": steps,
+            "dt": model.dt,
             "compile_s": round(compile_s, 2), "first_s": round(first - compile_s, 3),
             "run_s": round(run_s, 3),
             "rate": n * steps / run_s, "unit": "world-steps/s",
             "peak_mem_gb": _peak_gb(device), "status_ok": int((res.status == 0).sum())}
 
 
-def gradient(model, scen, n: int, device) -> dict:
+def gradient(model, scen, n: int, devs) -> dict:
+    from mjx_rider.batch import BatchOptions
     from tuning.evaluate import make_evaluator
     from tuning.objectives import Objective, make_reference
     from tuning.spec import pid_spec
@@ -165,7 +175,8 @@ def gradient(model, scen, n: int, device) -> dict:
     start = int(np.sum(np.asarray(out.t) + scen.t[0] < 0))
     ref = make_reference(pitch=np.asarray(out.head)[start:, 0], start=start)
     ev = make_evaluator(model, [scen], Objective({"tracking_rms": 1.0}, t_from=None), settings,
-                        references=[ref])
+                        references=[ref], options=BatchOptions(devices=tuple(devs)))
+    device = devs[0]
     spec = pid_spec()
     zs = jnp.asarray(np.asarray(spec.init_z())[None] + 0.1 * np.random.default_rng(n).normal(
         size=(n, spec.dim)))
@@ -178,24 +189,26 @@ def gradient(model, scen, n: int, device) -> dict:
         values, _, _ = jax.block_until_ready(f(zs))
         run_s = time.perf_counter() - t0
     how = next(iter(f.programs.values()))[1]  # the reverse pass: loaded / exported / jit
-    return {"kind": f"gradient ({how})", "batch": n, "worlds": n, "steps": batch.steps,
-            "dt": model.dt,
+    return {"kind": _label(f"gradient ({how})", devs), "batch": n, "worlds": n,
+            "steps": batch.steps, "dt": model.dt,
             "compile_s": round(first - run_s, 2), "first_s": None, "run_s": round(run_s, 3),
             "rate": n / run_s,
             "unit": "gradients/s", "peak_mem_gb": _peak_gb(device),
             "status_ok": int(np.isfinite(np.asarray(values)).sum())}
 
 
-def paper(model, n: int, device, seconds: float | None = None) -> dict:
+def paper(model, n: int, devs, seconds: float | None = None) -> dict:
+    device = devs[0]
     scens = [sc.get(k, model.dt) for k in ("sled", "circle", "braking_0.2g", "braking_0.4g")]
     if seconds:  # the issue's mark is 8 s; the scenarios run 9 s (lead-in counted)
         scens = [s.truncated(seconds) for s in scens]
     t0 = time.perf_counter()
     batch = make_batch(model, scens, rollout.Settings(), mode="vmap")
-    res = batch.run(random_params(n, seed=1), _lean(batch), progress=False, devices=[device])
+    res = batch.run(random_params(n, seed=1), _lean(batch), progress=False, devices=list(devs))
     wall = time.perf_counter() - t0
-    return {"kind": "paper", "batch": n, "worlds": n * len(scens), "steps": batch.steps,
-            "dt": model.dt, "compile_s": round(sum(batch.compile_seconds.values()), 2),
+    return {"kind": _label("paper", devs), "batch": n, "worlds": n * len(scens),
+            "steps": batch.steps, "dt": model.dt,
+            "compile_s": round(sum(batch.compile_seconds.values()), 2),
             "run_s": round(wall, 2), "rate": n * len(scens) * batch.steps / wall,
             "unit": "world-steps/s (wall, compile included)", "peak_mem_gb": _peak_gb(device),
             "status_ok": int((res.status == 0).sum())}
@@ -268,10 +281,15 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default=str(HERE / "results"))
     ap.add_argument("--before", default="", help="batches to time in each --variants state too")
     ap.add_argument("--variants", default="mjx,kinematics,armature")
+    ap.add_argument("--devices", type=int, default=1,
+                    help="local devices each row spreads its batch over (the 2-GPU rows: 2)")
     a = ap.parse_args(argv)
     setup_jax(x64=False)  # the commands' compilation cache ($MJX_RIDER_JAX_CACHE), float32
     model = M.load()
-    device = jax.devices()[0]
+    devs = jax.local_devices()[: a.devices]
+    if len(devs) < a.devices:
+        raise SystemExit(f"--devices {a.devices}: this process has {len(devs)} local devices")
+    device = devs[0]
     scen = sc.sled(model.dt, lead_in=0.2).truncated(0.2 + a.horizon)
     base = _device_row(device)
     out = Path(a.out)
@@ -293,18 +311,18 @@ def main(argv=None) -> int:
             try:
                 if kind.startswith("before:"):
                     with variant(kind.split(":")[1]):
-                        r = forward(model, scen, n, device)
+                        r = forward(model, scen, n, devs)
                     r["kind"] = f"forward (before: {kind.split(':')[1]})"
                 else:
-                    r = forward(model, scen, n, device) if kind == "forward" else \
-                        gradient(model, scen, n, device)
+                    r = forward(model, scen, n, devs) if kind == "forward" else \
+                        gradient(model, scen, n, devs)
             except Exception as e:  # out of memory at the largest batches: say so, go on
                 print(f"{kind} batch {n}: {type(e).__name__}: {str(e)[:200]}", flush=True)
                 continue
             rows.append({**base, **r})
             _append(rows[-1], out)
         for secs in [float(x) for x in a.paper_seconds.split(",") if x] if a.paper else []:
-            rows.append({**base, **paper(model, a.paper, device, secs or None)})
+            rows.append({**base, **paper(model, a.paper, devs, secs or None)})
             _append(rows[-1], out)
     finally:
         if rows:
