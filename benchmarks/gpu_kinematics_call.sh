@@ -1,11 +1,11 @@
 #!/usr/bin/env bash
-# One device call (<= 560 s) after the fix of the fused quaternion chains (mjx_rider/kinematics.py):
-# issue 12's benchmark with the before/after forward pair in the same run (--before: mjx's own
-# kinematics), the forward batches, the paper batch and the 1024-set gradient with an empty
-# compilation cache; the kernel profile of a 4096-world step by stage (CUDA command buffers off,
+# One device call (<= 560 s) for the changes of mjx_rider/kinematics.py: issue 12's benchmark
+# with before rows in the same run (--before N --variants V: the step before each change), the
+# forward batches, the paper batch and the 1024-set gradient with an empty compilation cache; the kernel profile of a 4096-world step by stage (CUDA command buffers off,
 # so each kernel is seen); then the 1024-set gradient again in a new process, with the cache and
 # the saved reverse pass the first process left (GRAD="" skips both gradient parts).
 #
+#   (set a variable empty to skip its rows)
 #   [BUDGET=550] [BEFORE=4096,16384] [VARIANTS=mjx,kinematics,armature] [BATCHES=...]
 #   [PAPER=10000] [GRAD=1024] bash benchmarks/gpu_kinematics_call.sh OUT_DIR
 set -u
@@ -23,8 +23,8 @@ nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv | tee "$out
 share=7; [ -n "${GRAD-1024}" ] || share=9  # tenths of the budget for the benchmark
 echo "== throughput, before/after (limit $(( $(left) * share / 10 )) s)"
 timeout -k 5 $(( $(left) * share / 10 )) "$PYTHON" "$here/bench_throughput.py" \
-  --before "${BEFORE:-4096,16384}" --variants "${VARIANTS:-mjx,kinematics,armature}" \
-  --batches "${BATCHES:-1,4096,16384,65536}" \
+  --before "${BEFORE-4096,16384}" --variants "${VARIANTS-mjx,kinematics,armature}" \
+  --batches "${BATCHES-1,4096,16384,65536}" \
   --grad-batches "${GRAD-1024}" --paper "${PAPER:-10000}" --out "$out" 2>&1 | grep -v warp
 echo "== kernel profile, 4096 worlds, CUDA command buffers off (limit $(( $(left) / 2 )) s)"
 XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" \
