@@ -83,6 +83,14 @@ def batch_devices(devices: Sequence | None = None) -> list:
     return list(jax.devices() if distributed.multiprocess() else jax.local_devices())
 
 
+def split_shardings(devices: Sequence) -> tuple[NamedSharding, NamedSharding]:
+    """``(split, replicated)`` over a 1-D mesh of ``devices``: an array's leading axis (the
+    parameter sets, or a gradient fit's starts) divided among them, and an array copied to all
+    (the batch layer's chunks, the batched gradient, the fit's starts all use these)."""
+    mesh = Mesh(np.array(list(devices)), ("n",))
+    return NamedSharding(mesh, PartitionSpec("n")), NamedSharding(mesh, PartitionSpec())
+
+
 # ------------------------------------------------------------------------------------------------
 # parameter batches
 # ------------------------------------------------------------------------------------------------
@@ -342,9 +350,8 @@ class Batch:
             fn = jax.jit(lambda p, drives, aux: self.reduced(mx, p, drives, aux, reduce))
             out = (fn, None)
         else:
-            mesh = Mesh(np.array(batch_devices(devices)), ("n",))
-            repl = NamedSharding(mesh, PartitionSpec())
-            shard = NamedSharding(mesh, PartitionSpec("n"))
+            shard, repl = split_shardings(batch_devices(devices))
+            mesh = shard.mesh
 
             def batched(pb, drives, aux):
                 return jax.vmap(lambda p: self.reduced(mx, p, drives, aux, reduce))(pb)

@@ -26,10 +26,12 @@ from mjx_rider import aot, rollout
 from mjx_rider.batch import (
     Batch,
     BatchOptions,
+    batch_devices,
     batch_size,
     broadcast_params,
     estimate_world_bytes,
     make_batch,
+    split_shardings,
     stack_params,
 )
 from mjx_rider.csvio import InputError
@@ -279,13 +281,10 @@ def _grad_shardings(devices, n_leaves: int):
     """``(n_devices, (in, out) shardings)`` that spread the sets' axis over ``devices`` (default
     the local ones), or ``(1, None)``: one device, or a multi-process program (whose arrays would
     have to be assembled from every process's part: not done here)."""
-    from jax.sharding import Mesh, NamedSharding, PartitionSpec
-
-    devs = list(devices) if devices is not None else jax.local_devices()
+    devs = batch_devices(devices)  # the batch layer's choice: the local devices in one process
     if len(devs) < 2 or jax.process_count() > 1:
         return 1, None
-    mesh = Mesh(np.asarray(devs), ("sets",))
-    sets, rep = NamedSharding(mesh, PartitionSpec("sets")), NamedSharding(mesh, PartitionSpec())
+    sets, rep = split_shardings(devs)
     return len(devs), ((sets,) + (rep,) * n_leaves, (sets,) * 5)
 
 
