@@ -249,7 +249,7 @@ def _plots(rows, out: Path) -> None:
     plt = agg()
     for kind, fname, ylab in (("forward", "throughput_forward.png", "world-steps/s"),
                               ("gradient", "throughput_gradient.png", "gradients/s")):
-        rs = [r for r in rows if r["kind"].split(" (")[0] == kind]
+        rs = [r for r in rows if r["kind"].split(" ")[0] == kind]  # its variants, any devices
         if not rs:
             continue
         fig, ax = plt.subplots(figsize=(6, 4))
@@ -312,7 +312,7 @@ def main(argv=None) -> int:
                 if kind.startswith("before:"):
                     with variant(kind.split(":")[1]):
                         r = forward(model, scen, n, devs)
-                    r["kind"] = f"forward (before: {kind.split(':')[1]})"
+                    r["kind"] = _label(f"forward (before: {kind.split(':')[1]})", devs)
                 else:
                     r = forward(model, scen, n, devs) if kind == "forward" else \
                         gradient(model, scen, n, devs)
