@@ -25,6 +25,8 @@ Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
   ``V`` of ``--variants`` (``VARIANTS``: the step before each change of
   ``mjx_rider.kinematics``, cumulative, ``mjx`` being MJX's own stages): the before/after rows
   of those changes on the same device in the same run.
+  A variant ``layout=L`` is an alternative instead, the current step with ``site_tendons``'
+  layout ``L`` (``mjx_rider.kinematics.LAYOUTS``): ``forward (layout=L)``.
 * ``native``: MuJoCo's C stepping (``native_rate.py``: ``mujoco.rollout``, one ``MjData`` per
   thread; one core, then all host cores) of the same MJCF, **physics only**: zero controls, so
   no controller, muscle or passive forces are computed in the loop (those live in JAX); steps/s
@@ -105,7 +107,11 @@ VARIANTS = {
     "mjx": "mjx's own fwd_position / fwd_velocity / kinematics (before 2026-12-22)",
     "kinematics": "+ body frames once per body; mjx's tendon stage and armature terms",
     "armature": "+ no zero tendon-armature terms; mjx's tendon stage and xfrc_applied sum",
+    "passive": "+ site tendons (segments layout), no xfrc_applied sum (4be53a8); mjx's "
+               "passive forces, actuation, Cholesky and Euler",
+    "solve": "+ no zero passive forces, plain tendon motors; mjx's Cholesky and Euler",
 }
+_OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False)  # mjx's, as before
 
 
 @contextlib.contextmanager
@@ -121,12 +127,21 @@ def variant(name: str):
         ns = types.SimpleNamespace(fwd_position=lambda m, d, pl: mjx.fwd_position(m, d),
                                    fwd_velocity=lambda m, d, pl: mjx.fwd_velocity(m, d),
                                    fwd_acceleration=lambda m, d, pl: mjx.fwd_acceleration(m, d),
+                                   fwd_actuation=lambda m, d, pl: mjx.fwd_actuation(m, d),
+                                   euler=lambda m, d, pl: mjx.euler(m, d),
                                    kinematics=mjx.kinematics, plan=K.plan, Plan=K.Plan)
     else:
-        opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True),
-                "armature": dict(lean_tendons=False, xfrc=True)}[name]
+        if name.startswith("layout="):  # an alternative, not an older state
+            opts = dict(layout=name.split("=", 1)[1])
+        else:
+            opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True,
+                                       **_OLD),
+                    "armature": dict(lean_tendons=False, xfrc=True, **_OLD),
+                    "passive": _OLD,
+                    "solve": dict(lean_solve=False)}[name]
         ns = types.SimpleNamespace(**{k: getattr(K, k) for k in ("fwd_position", "fwd_velocity",
                                                                   "fwd_acceleration",
+                                                                  "fwd_actuation", "euler",
                                                                   "kinematics", "Plan")},
                                    plan=functools.partial(K.plan, **opts))
     saved = rollout.kinematics
@@ -312,7 +327,9 @@ def main(argv=None) -> int:
                 if kind.startswith("before:"):
                     with variant(kind.split(":")[1]):
                         r = forward(model, scen, n, devs)
-                    r["kind"] = _label(f"forward (before: {kind.split(':')[1]})", devs)
+                    v = kind.split(":")[1]
+                    r["kind"] = _label(f"forward ({v})" if v.startswith("layout=")
+                                       else f"forward (before: {v})", devs)
                 else:
                     r = forward(model, scen, n, devs) if kind == "forward" else \
                         gradient(model, scen, n, devs)

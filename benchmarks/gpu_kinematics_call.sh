@@ -7,7 +7,8 @@
 #
 #   (set a variable empty to skip its rows)
 #   [BUDGET=550] [BEFORE=4096,16384] [VARIANTS=mjx,kinematics,armature] [BATCHES=...]
-#   [PAPER=10000] [GRAD=1024] bash benchmarks/gpu_kinematics_call.sh OUT_DIR
+#   [PAPER=10000] [GRAD=1024] [PROFILE=4096] bash benchmarks/gpu_kinematics_call.sh OUT_DIR
+#   (PROFILE: the profile's batch)
 set -u
 out=${1:?usage: gpu_kinematics_call.sh OUT_DIR}
 here=$(cd "$(dirname "$0")" && pwd)
@@ -26,11 +27,12 @@ timeout -k 5 $(( $(left) * share / 10 )) "$PYTHON" "$here/bench_throughput.py" \
   --before "${BEFORE-4096,16384}" --variants "${VARIANTS-mjx,kinematics,armature}" \
   --batches "${BATCHES-1,4096,16384,65536}" \
   --grad-batches "${GRAD-1024}" --paper "${PAPER:-10000}" --out "$out" 2>&1 | grep -v warp
-echo "== kernel profile, 4096 worlds, CUDA command buffers off (limit $(( $(left) / 2 )) s)"
+pb=${PROFILE:-4096}
+echo "== kernel profile, $pb worlds, CUDA command buffers off (limit $(( $(left) / 2 )) s)"
 XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" \
-timeout -k 5 $(( $(left) / 2 )) "$PYTHON" "$here/gpu_kernel_profile.py" --batch 4096 --steps 20 \
-  --top 25 --out "$out/kernels_4096" 2>&1 | grep -v warp
-rm -rf "$out/kernels_4096/trace"  # large; kernels.csv and stages.csv hold what was read
+timeout -k 5 $(( $(left) / 2 )) "$PYTHON" "$here/gpu_kernel_profile.py" --batch "$pb" --steps 20 \
+  --top 25 --out "$out/kernels_$pb" 2>&1 | grep -v warp
+rm -rf "$out/kernels_$pb/trace"  # large; kernels.csv and stages.csv hold what was read
 [ -n "${GRAD-1024}" ] || { echo "== done after $((SECONDS - t0)) s"; exit 0; }
 echo "== gradient again, new process, cache filled (limit $(left) s)"
 timeout -k 5 "$(left)" "$PYTHON" "$here/bench_throughput.py" --batches "" --grad-batches "${GRAD-1024}" \

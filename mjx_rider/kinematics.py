@@ -42,7 +42,15 @@ import jax.numpy as jnp
 import mujoco
 import numpy as np
 from mujoco import mjx
-from mujoco.mjx._src import collision_driver, constraint, math, passive, smooth, support
+from mujoco.mjx._src import (
+    collision_driver,
+    constraint,
+    forward,
+    math,
+    passive,
+    smooth,
+    support,
+)
 
 _HINGE, _SLIDE = int(mujoco.mjtJoint.mjJNT_HINGE), int(mujoco.mjtJoint.mjJNT_SLIDE)
 _SITE = int(mujoco.mjtWrap.mjWRAP_SITE)
@@ -54,22 +62,72 @@ class Plan(NamedTuple):
 
     site_tendons: bool  # every tendon a chain of sites: site_tendons() instead of mjx's
     armature: bool  # some tendon has armature: mjx's tendon_armature / tendon_bias run
-    seg_site: np.ndarray  # (nseg, 2) the sites at a segment's two ends
+    layout: str  # site tendons: "segments", "soa" or "grouped" (site_tendons; LAYOUTS)
+    seg_site: np.ndarray  # (nseg, 2) the sites at a segment's two ends (grouped order: GROUPS)
     seg_mask: np.ndarray  # (nseg, 2, nv) 1 where the dof moves that end's body
     seg_root: np.ndarray  # (nseg, 2) the root body of each end (its subtree_com is the origin)
     seg_moving: np.ndarray  # (nseg,) 1 where the two ends lie on different bodies
-    ten_seg: np.ndarray  # (ntendon, kmax) a tendon's segments; nseg (a zero row) pads
+    ten_seg: np.ndarray  # (ntendon, kmax) a tendon's segments; padding points at segment 0 ...
+    ten_pad: np.ndarray  # (ntendon, kmax) ... with weight 0 here (1 for a real segment)
+    groups: tuple  # ((first segment, tendons, segments each), ...) tendons of equal segment
+    # counts, their segments contiguous and tendon-major
+    group_order: np.ndarray  # (ntendon,) tendon t's row in the groups' concatenation
     wrap_site: np.ndarray  # (nwrap,) the site of each wrap object
     xfrc: bool  # xfrc_applied may be nonzero: mjx's fwd_acceleration accumulates it
+    no_passive: bool  # no joint or tendon springs / dampers, gravcomp or fluid: qfrc_passive = 0
+    actuation: np.ndarray | None  # (ntendon,) the actuator driving each tendon (-1: none)
+    # where every actuator is a plain tendon motor (lean_actuation); None: mjx's fwd_actuation
+    dense_solve: bool  # nv <= DENSE_NV, dense mass matrix: the Cholesky written out
+    euler_damping: bool  # some dof damping: mjx's euler re-factors M + h D
+
+
+DENSE_NV = 16  # the largest nv whose Cholesky is written out (dense_solve)
+LAYOUTS = ("segments", "soa", "grouped")  # site_tendons' array layouts (site_tendons)
+LAYOUT = "segments"  # the default
+
+
+def _plain_tendon_motors(mj: mujoco.MjModel) -> np.ndarray | None:
+    """Each tendon's actuator where every actuator is a stateless fixed-gain tendon motor with
+    no bias, no clamping and at most one actuator per tendon; None otherwise."""
+    if mj.nu == 0 or mj.na or mj.ntendon == 0:
+        return None
+    ok = (
+        np.all(mj.actuator_trntype == int(mujoco.mjtTrn.mjTRN_TENDON))
+        and np.all(mj.actuator_dyntype == int(mujoco.mjtDyn.mjDYN_NONE))
+        and np.all(mj.actuator_gaintype == int(mujoco.mjtGain.mjGAIN_FIXED))
+        and np.all(mj.actuator_biastype == int(mujoco.mjtBias.mjBIAS_NONE))
+        and not np.any(mj.actuator_ctrllimited)
+        and not np.any(mj.actuator_forcelimited)
+        and not np.any(mj.tendon_actfrclimited)
+        and not np.any(mj.jnt_actfrclimited)
+    )
+    tid = mj.actuator_trnid[:, 0]
+    if not ok or len(np.unique(tid)) != mj.nu:
+        return None
+    of = np.full(mj.ntendon, -1, int)
+    of[tid] = np.arange(mj.nu)
+    return of
 
 
 def plan(
-    mj: mujoco.MjModel, *, lean_tendons: bool = True, skip_armature: bool = True, xfrc: bool = False
+    mj: mujoco.MjModel,
+    *,
+    lean_tendons: bool = True,
+    skip_armature: bool = True,
+    xfrc: bool = False,
+    lean_passive: bool = True,
+    lean_actuation: bool = True,
+    lean_solve: bool = True,
+    layout: str = LAYOUT,
 ) -> Plan:
-    """The :class:`Plan` of a host model. ``lean_tendons=False`` / ``skip_armature=False``
-    keep ``mjx``'s own tendon stage / armature terms (the before rows of the benchmarks);
-    ``xfrc=True`` keeps ``mjx``'s accumulation of ``xfrc_applied`` (the rider never sets it:
-    its ``mjx.Data`` is rebuilt each step from a template)."""
+    """The :class:`Plan` of a host model. ``lean_tendons=False`` / ``skip_armature=False`` /
+    ``lean_passive=False`` / ``lean_actuation=False`` / ``lean_solve=False`` keep ``mjx``'s own
+    tendon stage / armature terms / passive forces / actuation / Cholesky and Euler step (the
+    before rows of the benchmarks); ``xfrc=True`` keeps ``mjx``'s accumulation of
+    ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is rebuilt each step);
+    ``layout`` picks :func:`site_tendons`' array layout (``LAYOUTS``)."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"kinematics.plan: layout {layout!r} is not one of {LAYOUTS}")
     armature = bool(np.any(mj.tendon_armature != 0)) or not skip_armature
     sites = mj.ntendon > 0 and bool(np.all(mj.wrap_type == _SITE)) and lean_tendons
     anc = np.zeros((mj.nbody, mj.nv))  # anc[b, j]: dof j moves body b
@@ -78,28 +136,59 @@ def plan(
         while a > 0:
             anc[b, mj.dof_bodyid == a] = 1.0
             a = mj.body_parentid[a]
-    segs, owner = [], []
+    per = []
     if sites:
         for t in range(mj.ntendon):
-            ids = mj.wrap_objid[mj.tendon_adr[t] : mj.tendon_adr[t] + mj.tendon_num[t]]
-            segs += [(ids[k], ids[k + 1]) for k in range(len(ids) - 1)]
-            owner += [t] * (len(ids) - 1)
+            per.append(mj.wrap_objid[mj.tendon_adr[t] : mj.tendon_adr[t] + mj.tendon_num[t]])
+    # segments grouped by their tendon's segment count, tendon-major within a group
+    counts = sorted({len(ids) - 1 for ids in per})
+    segs, groups, order, rows = [], [], np.zeros(len(per), int), 0
+    first = {}
+    for n in counts:
+        members = [t for t, ids in enumerate(per) if len(ids) - 1 == n]
+        groups.append((len(segs), len(members), n))
+        for t in members:
+            order[t] = rows
+            rows += 1
+            first[t] = len(segs)
+            segs += [(per[t][k], per[t][k + 1]) for k in range(n)]
     seg_site = np.array(segs, int).reshape(-1, 2)
     body = mj.site_bodyid[seg_site]
-    per = [np.flatnonzero(np.asarray(owner) == t) for t in range(mj.ntendon if sites else 0)]
-    ten_seg = np.full((len(per), max(map(len, per), default=0)), len(segs), int)
+    kmax = max((len(ids) - 1 for ids in per), default=0)
+    ten_seg = np.zeros((len(per), kmax), int)
+    ten_pad = np.zeros((len(per), kmax))
     for t, ids in enumerate(per):
-        ten_seg[t, : len(ids)] = ids
+        ten_seg[t, : len(ids) - 1] = first[t] + np.arange(len(ids) - 1)
+        ten_pad[t, : len(ids) - 1] = 1.0
+    passive = (
+        not np.any(mj.jnt_stiffness)
+        and not np.any(mj.dof_damping)
+        and not np.any(mj.tendon_stiffness)
+        and not np.any(mj.tendon_damping)
+        and not np.any(mj.body_gravcomp)
+        and mj.opt.viscosity == 0
+        and mj.opt.density == 0
+    )
+    dense = mj.nv <= DENSE_NV and mj.opt.jacobian != int(mujoco.mjtJacobian.mjJAC_SPARSE)
+    eulerdamp = not mj.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
     return Plan(
         sites,
         armature,
+        layout,
         seg_site,
         anc[body],
         mj.body_rootid[body],
         (body[:, 0] != body[:, 1]).astype(float),
         ten_seg,
+        ten_pad,
+        tuple(groups),
+        order,
         np.asarray(mj.wrap_objid if sites else [], int),
         xfrc,
+        passive and lean_passive,
+        _plain_tendon_motors(mj) if lean_actuation else None,
+        dense and lean_solve,
+        bool(eulerdamp and np.any(mj.dof_damping)) or not lean_solve,
     )
 
 
@@ -179,12 +268,13 @@ def kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
         return d
 
 
-def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
-    """``mjx``'s ``smooth.tendon`` for tendons that are chains of sites (module docstring).
+def _dot3(a, b):  # (..., 3) x (nv, 3) -> (..., nv), as three fused products
+    return sum(a[..., k, None] * b[:, k] for k in range(3))
 
-    Written as element-wise products and sums over the 3 spatial axes, so that XLA fuses the
-    stage into a few loop kernels (as matrix products of inner size 3, or as a product with the
-    segment-to-tendon matrix, it became cuBLAS calls and transposes: benchmarks/results/)."""
+
+def _segments(d: mjx.Data, pl: Plan):
+    """Layout "segments": (tendon lengths, tendon Jacobian) from per-segment arrays with the
+    spatial axis minor, the segments' moments (nseg, nv), and a gather-sum into tendons."""
     p = d.site_xpos[pl.seg_site]  # (nseg, 2, 3)
     dif = p[:, 1] - p[:, 0]
     sq = jnp.sum(dif * dif, axis=-1)
@@ -200,16 +290,79 @@ def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     # a point's Jacobian column j: lin_j + ang_j x (point - origin); dotted with vec:
     # lin_j . vec + ang_j . ((point - origin) x vec)
     w = jnp.cross(p - d.subtree_com[pl.seg_root], vec[:, None])  # (nseg, 2, 3)
-
-    def dot3(a, b):  # (..., 3) x (nv, 3) -> (..., nv), as three fused products
-        return sum(a[..., k, None] * b[:, k] for k in range(3))
-
-    lv = dot3(vec, lin)[:, None]  # (nseg, 1, nv)
-    ends = (lv + dot3(w, ang)) * pl.seg_mask  # (nseg, 2, nv)
+    lv = _dot3(vec, lin)[:, None]  # (nseg, 1, nv)
+    ends = (lv + _dot3(w, ang)) * pl.seg_mask  # (nseg, 2, nv)
     moment = (ends[:, 1] - ends[:, 0]) * pl.seg_moving[:, None]
-    pad = jnp.zeros((1,), length.dtype)
-    ten_length = jnp.sum(jnp.concatenate([length, pad])[pl.ten_seg], axis=1)
-    ten_j = jnp.sum(jnp.concatenate([moment, jnp.zeros_like(moment[:1])])[pl.ten_seg], axis=1)
+    ten_length = jnp.sum(length[pl.ten_seg] * pl.ten_pad, axis=1)
+    ten_j = jnp.sum(moment[pl.ten_seg] * pl.ten_pad[..., None], axis=1)
+    return ten_length, ten_j
+
+
+def _soa(d: mjx.Data, pl: Plan):
+    """Per-segment quantities as (component, segment) rows, materialised once: length, unit
+    vector ``v`` and the two ends' ``(p - c) x v`` (10 x nseg)."""
+    x = d.site_xpos.T  # (3, nsite)
+    com = d.subtree_com.T  # (3, nbody)
+    p0, p1 = x[:, pl.seg_site[:, 0]], x[:, pl.seg_site[:, 1]]  # (3, nseg)
+    dif = p1 - p0
+    sq = dif[0] * dif[0] + dif[1] * dif[1] + dif[2] * dif[2]
+    pos = sq > 0
+    length = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)  # safe gradient at 0
+    tiny = length < mujoco.mjMINVAL
+    inv = 1.0 / jnp.where(tiny, 1.0, length)
+    one = jnp.array([1.0, 0.0, 0.0], dif.dtype)[:, None]
+    vec = jnp.where(tiny, one, dif * inv)  # (3, nseg)
+
+    def cross(r, v):
+        return jnp.stack(
+            [r[1] * v[2] - r[2] * v[1], r[2] * v[0] - r[0] * v[2], r[0] * v[1] - r[1] * v[0]]
+        )
+
+    w0 = cross(p0 - com[:, pl.seg_root[:, 0]], vec)
+    w1 = cross(p1 - com[:, pl.seg_root[:, 1]], vec)
+    return jax.lax.optimization_barrier((length, vec, w0, w1))
+
+
+def _moment_t(d: mjx.Data, pl: Plan, vec, w0, w1):
+    """The segments' moments, transposed: (nv, nseg), from the (component, segment) rows."""
+    ang, lin = d.cdof[:, :3], d.cdof[:, 3:]  # (nv, 3)
+    m0, m1 = pl.seg_mask[:, 0].T, pl.seg_mask[:, 1].T  # (nv, nseg)
+    lv = sum(lin[:, k, None] * vec[k] for k in range(3))
+    e0 = (lv + sum(ang[:, k, None] * w0[k] for k in range(3))) * m0
+    e1 = (lv + sum(ang[:, k, None] * w1[k] for k in range(3))) * m1
+    return (e1 - e0) * pl.seg_moving
+
+
+def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
+    """``mjx``'s ``smooth.tendon`` for tendons that are chains of sites (module docstring).
+
+    A segment's moment is computed from its unit vector and its ends' positions by element-wise
+    products over the 3 spatial axes, then segments are summed into tendons; the three layouts
+    (``pl.layout``) differ only in how XLA is given the arrays (benchmarks/results/):
+
+    * ``segments``: per-segment arrays, spatial axis minor; a gather-sum of the (nseg, nv)
+      moments into tendons.
+    * ``soa``: the per-segment quantities as (component, segment) rows materialised once
+      (10 x nseg a world), the moments as (nv, nseg) fused into the gather-sum.
+    * ``grouped``: the same rows; tendons of equal segment count summed by a reshape (no
+      gather), then one static row order back to the model's tendons.
+    """
+    if pl.layout == "segments":
+        ten_length, ten_j = _segments(d, pl)
+    else:
+        length, vec, w0, w1 = _soa(d, pl)
+        mom = _moment_t(d, pl, vec, w0, w1)  # (nv, nseg)
+        if pl.layout == "soa":
+            ten_length = jnp.sum(length[pl.ten_seg] * pl.ten_pad, axis=1)
+            ten_j = jnp.sum(mom[:, pl.ten_seg] * pl.ten_pad, axis=-1).T
+        else:
+            lens, cols = [], []
+            for start, count, n in pl.groups:
+                stop = start + count * n
+                lens.append(length[start:stop].reshape(count, n).sum(-1))
+                cols.append(mom[:, start:stop].reshape(-1, count, n).sum(-1))
+            ten_length = jnp.concatenate(lens)[pl.group_order]
+            ten_j = jnp.concatenate(cols, axis=1)[:, pl.group_order].T
     nwrap = pl.wrap_site.size
     num = np.asarray(m.tendon_num)
     xpos = d.site_xpos[pl.wrap_site]
@@ -240,26 +393,39 @@ def fwd_position(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
             d = smooth.crb(m, d)
             if pl.armature:
                 d = smooth.tendon_armature(m, d)
-            d = smooth.factor_m(m, d)
+            if not pl.dense_solve:  # else the solve factors M itself (fwd_acceleration)
+                d = smooth.factor_m(m, d)
         d = collision_driver.collision(m, d)
         d = constraint.make_constraint(m, d)
+        if pl.actuation is not None:  # fwd_actuation reads ten_J directly
+            return d
         with jax.named_scope("transmission"):
             return smooth.transmission(m, d)
+
+
+def _rowdot(a, b):  # (n, k) x (k,) -> (n,) as a reduction over the minor axis, not a dot
+    return jnp.sum(a * b, axis=-1)
 
 
 def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     """``mjx.fwd_velocity`` with the changes of the module docstring."""
     with jax.named_scope("fwd_velocity"):
+        ten_velocity = _rowdot(d._impl.ten_J, d.qvel)
+        if pl.actuation is None:
+            act_velocity = d._impl.actuator_moment @ d.qvel
+        else:  # a plain tendon motor's velocity: gear x its tendon's
+            act_velocity = m.actuator_gear[:, 0] * ten_velocity[_static(m.actuator_trnid)[:, 0]]
         d = d.tree_replace(
-            {
-                "_impl.actuator_velocity": d._impl.actuator_moment @ d.qvel,
-                "_impl.ten_velocity": d._impl.ten_J @ d.qvel,
-            }
+            {"_impl.actuator_velocity": act_velocity, "_impl.ten_velocity": ten_velocity}
         )
         with jax.named_scope("com_vel"):
             d = smooth.com_vel(m, d)
         with jax.named_scope("passive"):
-            d = passive.passive(m, d)
+            if pl.no_passive:  # nothing passive in the model: mjx would sum zeros
+                zero = jnp.zeros_like(d.qvel)
+                d = d.replace(qfrc_passive=zero, qfrc_gravcomp=zero)
+            else:
+                d = passive.passive(m, d)
         with jax.named_scope("rne"):
             d = smooth.rne(m, d)
         if pl.armature:
@@ -267,11 +433,69 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
         return d
 
 
+def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
+    """``mjx.fwd_actuation``; for plain tendon motors (``pl.actuation``) the force is
+    ``gain x ctrl`` and ``qfrc_actuator = ten_J^T (gear x force)``, summed element-wise over
+    the tendons (no gathered moment matrix, no matrix product)."""
+    if pl.actuation is None:
+        return mjx.fwd_actuation(m, d)
+    with jax.named_scope("fwd_actuation"):
+        force = m.actuator_gainprm[:, 0] * d.ctrl
+        of = pl.actuation
+        per_tendon = jnp.where(
+            jnp.asarray(of >= 0), (m.actuator_gear[:, 0] * force)[np.maximum(of, 0)], 0.0
+        )
+        qfrc = jnp.sum(d._impl.ten_J * per_tendon[:, None], axis=0)
+        return d.replace(
+            act_dot=jnp.zeros((m.na,), force.dtype), actuator_force=force, qfrc_actuator=qfrc
+        )
+
+
+def chol_solve(a: jax.Array, b: jax.Array) -> jax.Array:
+    """``a^-1 b`` for a small dense symmetric positive definite ``a`` (n x n): the Cholesky
+    factor and both triangular solves written out entry by entry, so that under ``vmap`` the
+    whole solve is element-wise over the batch (one fused loop; a batched library Cholesky of a
+    12 x 12 matrix took 4 kernels and the solves 8 more, benchmarks/results/). A matrix that is
+    not positive definite gives NaN, as the library's does."""
+    n = a.shape[-1]
+    low = {}
+    inv = []
+    for j in range(n):
+        s = a[j, j] - sum(low[j, k] * low[j, k] for k in range(j))
+        r = jax.lax.rsqrt(s)
+        inv.append(r)
+        for i in range(j + 1, n):
+            low[i, j] = (a[i, j] - sum(low[i, k] * low[j, k] for k in range(j))) * r
+    y = []
+    for i in range(n):  # L y = b
+        y.append((b[i] - sum(low[i, k] * y[k] for k in range(i))) * inv[i])
+    x = [None] * n
+    for i in reversed(range(n)):  # L^T x = y
+        x[i] = (y[i] - sum(low[k, i] * x[k] for k in range(i + 1, n))) * inv[i]
+    return jnp.stack(x)
+
+
 def fwd_acceleration(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     """``mjx.fwd_acceleration``; without the ``xfrc_applied`` accumulation (a Jacobian per
-    body) unless ``pl.xfrc``."""
+    body) unless ``pl.xfrc``, and with :func:`chol_solve` where ``pl.dense_solve``."""
     if pl.xfrc:
+        if pl.dense_solve:
+            d = smooth.factor_m(m, d)
         return mjx.fwd_acceleration(m, d)
     with jax.named_scope("fwd_acceleration"):
         qfrc_smooth = d.qfrc_passive - d.qfrc_bias + d.qfrc_actuator + d.qfrc_applied
-        return d.replace(qfrc_smooth=qfrc_smooth, qacc_smooth=smooth.solve_m(m, d, qfrc_smooth))
+        if pl.dense_solve:
+            qacc = chol_solve(d._impl.M, qfrc_smooth)
+        else:
+            qacc = smooth.solve_m(m, d, qfrc_smooth)
+        return d.replace(qfrc_smooth=qfrc_smooth, qacc_smooth=qacc)
+
+
+def euler(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
+    """``mjx.euler``. Without dof damping (``pl.euler_damping`` false) the implicit damping
+    term is zero and, as in MuJoCo's C ``mj_Euler``, the step is the plain semi-implicit
+    advance with ``d.qacc``; ``mjx`` re-factors the unchanged mass matrix and solves again."""
+    if pl.euler_damping:
+        return mjx.euler(m, d)
+    with jax.named_scope("euler"):
+        return forward._advance(m, d, d.act_dot, d.qacc)

@@ -143,10 +143,10 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
     with jax.named_scope("plant"):  # the scopes name the stages in profiles
         ps, po = plant.plant_step(st, prog.constants, p, carry.plant, sensors, ref)
     d = d.replace(ctrl=po.ctrl, qfrc_applied=po.qfrc_applied)
-    d = mjx.fwd_actuation(mx, d)
+    d = kinematics.fwd_actuation(mx, d, prog.plan)
     d = kinematics.fwd_acceleration(mx, d, prog.plan)
     d = d.replace(qacc=d.qacc_smooth)
-    d = mjx.euler(mx, d)
+    d = kinematics.euler(mx, d, prog.plan)
     with jax.named_scope("status"):
         new_status = _status(st, plant.neck_passive(st, p), d, ps.act)
         bad = (carry.status > 0) | (new_status > 0)

@@ -68,6 +68,21 @@ def _states(mj: mujoco.MjModel, n: int, seed: int):
     return q, v, u
 
 
+# SMALL with tendon motors only (the rider's kind of actuator: the lean actuation runs), a joint
+# spring and damper (mjx's passive forces and its damped Euler step run) and a gear and gain
+MOTORS = SMALL.replace(
+    '<motor joint="h1"/>', '<general tendon="same_body" gear="0.5" gainprm="3"/>'
+).replace(
+    '<joint name="h3" type="hinge" axis="0 0 1"/>',
+    '<joint name="h3" type="hinge" axis="0 0 1" stiffness="2" damping="0.3"/>',
+)
+MODELS = {"small": SMALL, "motors": MOTORS}
+
+
+def _load(which: str) -> mujoco.MjModel:
+    return M.load().mj if which == "rider" else mujoco.MjModel.from_xml_string(MODELS[which])
+
+
 def _native(mj: mujoco.MjModel, q, v, u) -> dict:
     d = mujoco.MjData(mj)
     d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
@@ -88,16 +103,19 @@ def _native(mj: mujoco.MjModel, q, v, u) -> dict:
         "ten_J": ten_j,
         "M": qm,
         "qfrc_bias": d.qfrc_bias.copy(),
+        "qfrc_passive": d.qfrc_passive.copy(),
+        "qfrc_actuator": d.qfrc_actuator.copy(),
+        "ten_velocity": d.ten_velocity.copy(),
         "qacc_smooth": d.qacc_smooth.copy(),
     }
 
 
-def _ours(mj: mujoco.MjModel, mx, q, v, u) -> dict:
-    pl = K.plan(mj)
+def _ours(mj: mujoco.MjModel, mx, q, v, u, layout: str = K.LAYOUT) -> dict:
+    pl = K.plan(mj, layout=layout)
     d = mjx.make_data(mx).replace(qpos=jnp.asarray(q), qvel=jnp.asarray(v), ctrl=jnp.asarray(u))
     d = K.fwd_position(mx, d, pl)
     d = K.fwd_velocity(mx, d, pl)
-    d = K.fwd_acceleration(mx, mjx.fwd_actuation(mx, d), pl)
+    d = K.fwd_acceleration(mx, K.fwd_actuation(mx, d, pl), pl)
     return {
         "xpos": d.xpos,
         "xmat": d.xmat,
@@ -108,16 +126,20 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u) -> dict:
         "ten_J": d._impl.ten_J,
         "M": d._impl.M,
         "qfrc_bias": d.qfrc_bias,
+        "qfrc_passive": d.qfrc_passive,
+        "qfrc_actuator": d.qfrc_actuator,
+        "ten_velocity": d._impl.ten_velocity,
         "qacc_smooth": d.qacc_smooth,
     }
 
 
-@pytest.mark.parametrize("which", ["small", "rider"])
-def test_stages_match_native_mujoco(which):
-    mj = mujoco.MjModel.from_xml_string(SMALL) if which == "small" else M.load().mj
+@pytest.mark.parametrize("layout", K.LAYOUTS)
+@pytest.mark.parametrize("which", ["small", "motors", "rider"])
+def test_stages_match_native_mujoco(which, layout):
+    mj = _load(which)
     mx = mjx.put_model(mj)
     for q, v, u in zip(*_states(mj, 3, seed=7)):
-        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u)
+        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, layout)
         for k, w in want.items():
             g = np.asarray(got[k])
             scale = max(1.0, float(np.max(np.abs(w))))
@@ -131,7 +153,15 @@ def test_small_model_exercises_the_cases():
     pl = K.plan(mj)
     assert pl.site_tendons and not pl.armature and not pl.xfrc
     assert (pl.seg_moving == 0).sum() == 1  # c0 -> c1 on the cart
-    assert pl.ten_seg.shape == (3, 3) and (pl.ten_seg == len(pl.seg_site)).sum() == 3
+    assert pl.ten_seg.shape == (3, 3) and pl.ten_pad.sum() == 3 + 1 + 2  # padding used
+    assert [g[1:] for g in pl.groups] == [(1, 1), (1, 2), (1, 3)]  # one tendon per count
+    assert pl.no_passive and pl.dense_solve and not pl.euler_damping
+    assert pl.actuation is None  # a joint motor: mjx's fwd_actuation
+    mo = K.plan(mujoco.MjModel.from_xml_string(MOTORS))
+    assert list(mo.actuation) == [0, 2, 1] and not mo.no_passive and mo.euler_damping
+    rider = K.plan(M.load().mj)  # every shortcut holds for the rider
+    assert rider.site_tendons and rider.no_passive and rider.dense_solve
+    assert rider.actuation is not None and not rider.euler_damping and not rider.armature
     assert {int(t) for t in mj.jnt_type} == {
         int(mujoco.mjtJoint.mjJNT_SLIDE),
         int(mujoco.mjtJoint.mjJNT_HINGE),
@@ -152,7 +182,7 @@ def test_rider_stages_match_mjx_batched():
 
     def ours(q, v, u):
         d = K.fwd_velocity(mx, K.fwd_position(mx, d0.replace(qpos=q, qvel=v, ctrl=u), pl), pl)
-        return K.fwd_acceleration(mx, mjx.fwd_actuation(mx, d), pl)
+        return K.fwd_acceleration(mx, K.fwd_actuation(mx, d, pl), pl)
 
     a, b = jax.jit(jax.vmap(ref))(q, v, u), jax.jit(jax.vmap(ours))(q, v, u)
     for name in ("xpos", "xquat", "site_xpos", "ten_length", "qfrc_bias", "qfrc_actuator"):
@@ -192,6 +222,8 @@ def test_plan_falls_back_to_mjx_where_its_shortcuts_do_not_hold():
     arm = SMALL.replace('<spatial name="t2">', '<spatial name="t2" armature="0.1">')
     assert K.plan(mujoco.MjModel.from_xml_string(arm)).armature
     assert K.plan(mujoco.MjModel.from_xml_string(SMALL), xfrc=True).xfrc
+    with pytest.raises(ValueError, match="layout 'rows' is not one of"):
+        K.plan(mujoco.MjModel.from_xml_string(SMALL), layout="rows")
 
 
 def test_armature_fall_back_matches_native():
@@ -211,3 +243,45 @@ def test_other_joint_types_are_refused_by_name():
     mx = mjx.put_model(mujoco.MjModel.from_xml_string(ball))
     with pytest.raises(ValueError, match=r"hinge and slide joints only.*mjJNT_BALL"):
         K.kinematics(mx, mjx.make_data(mx))
+
+
+@pytest.mark.parametrize("which", ["small", "motors", "rider"])
+def test_one_euler_step_matches_mj_step(which):
+    """The whole step (positions to Euler) against ``mujoco.mj_step``: the lean Euler advance
+    where there is no dof damping (small, rider), mjx's damped step where there is (motors)."""
+    mj = _load(which)
+    mx = mjx.put_model(mj)
+    pl = K.plan(mj)
+    assert pl.euler_damping == (which == "motors")
+    for q, v, u in zip(*_states(mj, 2, seed=5)):
+        d = mujoco.MjData(mj)
+        d.qpos[:], d.qvel[:], d.ctrl[:] = q, v, u
+        mujoco.mj_step(mj, d)
+        x = mjx.make_data(mx).replace(qpos=jnp.asarray(q), qvel=jnp.asarray(v), ctrl=jnp.asarray(u))
+        x = K.fwd_velocity(mx, K.fwd_position(mx, x, pl), pl)
+        x = K.fwd_acceleration(mx, K.fwd_actuation(mx, x, pl), pl)
+        x = K.euler(mx, x.replace(qacc=x.qacc_smooth), pl)
+        np.testing.assert_allclose(np.asarray(x.qvel), d.qvel, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(x.qpos), d.qpos, rtol=1e-9, atol=1e-12)
+
+
+def test_chol_solve_against_numpy_and_fused_under_vmap():
+    rng = np.random.default_rng(0)
+    n = 12
+    g = rng.normal(size=(5, n, n))
+    a = g @ g.transpose(0, 2, 1) + n * np.eye(n)
+    b = rng.normal(size=(5, n))
+    f = jax.jit(jax.vmap(K.chol_solve))
+    np.testing.assert_allclose(
+        np.asarray(f(a, b)), np.linalg.solve(a, b[..., None])[..., 0], rtol=1e-10
+    )
+    bad = a.copy()
+    bad[0, 3, 3] = -1.0  # not positive definite: NaN, as the library Cholesky gives
+    assert np.isnan(np.asarray(f(bad, b))[0]).any()
+    # element-wise over the batch: no library call (LAPACK here, cuSOLVER on a GPU) remains
+    text = f.lower(a, b).compile().as_text().lower()
+    assert "cholesky" not in text and "custom-call" not in text and "potrf" not in text
+    lib = jax.jit(
+        jax.vmap(lambda a, b: jax.scipy.linalg.cho_solve(jax.scipy.linalg.cho_factor(a), b))
+    )
+    assert "custom-call" in lib.lower(a, b).compile().as_text().lower()  # the check can fail
