@@ -25,8 +25,6 @@ Rows (appended to ``<out>/throughput.md`` and ``<out>/throughput.csv``; plots
   ``V`` of ``--variants`` (``VARIANTS``: the step before each change of
   ``mjx_rider.kinematics``, cumulative, ``mjx`` being MJX's own stages): the before/after rows
   of those changes on the same device in the same run.
-  A variant ``layout=L`` is an alternative instead, the current step with ``site_tendons``'
-  layout ``L`` (``mjx_rider.kinematics.LAYOUTS``): ``forward (layout=L)``.
 * ``native``: MuJoCo's C stepping (``native_rate.py``: ``mujoco.rollout``, one ``MjData`` per
   thread; one core, then all host cores) of the same MJCF, **physics only**: zero controls, so
   no controller, muscle or passive forces are computed in the loop (those live in JAX); steps/s
@@ -131,14 +129,10 @@ def variant(name: str):
                                    euler=lambda m, d, pl: mjx.euler(m, d),
                                    kinematics=mjx.kinematics, plan=K.plan, Plan=K.Plan)
     else:
-        if name.startswith("layout="):  # an alternative, not an older state
-            opts = dict(layout=name.split("=", 1)[1])
-        else:
-            opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True,
-                                       **_OLD),
-                    "armature": dict(lean_tendons=False, xfrc=True, **_OLD),
-                    "passive": _OLD,
-                    "solve": dict(lean_solve=False)}[name]
+        opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True, **_OLD),
+                "armature": dict(lean_tendons=False, xfrc=True, **_OLD),
+                "passive": _OLD,
+                "solve": dict(lean_solve=False)}[name]
         ns = types.SimpleNamespace(**{k: getattr(K, k) for k in ("fwd_position", "fwd_velocity",
                                                                   "fwd_acceleration",
                                                                   "fwd_actuation", "euler",
@@ -327,9 +321,7 @@ def main(argv=None) -> int:
                 if kind.startswith("before:"):
                     with variant(kind.split(":")[1]):
                         r = forward(model, scen, n, devs)
-                    v = kind.split(":")[1]
-                    r["kind"] = _label(f"forward ({v})" if v.startswith("layout=")
-                                       else f"forward (before: {v})", devs)
+                    r["kind"] = _label(f"forward (before: {kind.split(':')[1]})", devs)
                 else:
                     r = forward(model, scen, n, devs) if kind == "forward" else \
                         gradient(model, scen, n, devs)

@@ -62,16 +62,12 @@ class Plan(NamedTuple):
 
     site_tendons: bool  # every tendon a chain of sites: site_tendons() instead of mjx's
     armature: bool  # some tendon has armature: mjx's tendon_armature / tendon_bias run
-    layout: str  # site tendons: "segments", "soa" or "grouped" (site_tendons; LAYOUTS)
-    seg_site: np.ndarray  # (nseg, 2) the sites at a segment's two ends (grouped order: GROUPS)
+    seg_site: np.ndarray  # (nseg, 2) the sites at a segment's two ends
     seg_mask: np.ndarray  # (nseg, 2, nv) 1 where the dof moves that end's body
     seg_root: np.ndarray  # (nseg, 2) the root body of each end (its subtree_com is the origin)
     seg_moving: np.ndarray  # (nseg,) 1 where the two ends lie on different bodies
     ten_seg: np.ndarray  # (ntendon, kmax) a tendon's segments; padding points at segment 0 ...
     ten_pad: np.ndarray  # (ntendon, kmax) ... with weight 0 here (1 for a real segment)
-    groups: tuple  # ((first segment, tendons, segments each), ...) tendons of equal segment
-    # counts, their segments contiguous and tendon-major
-    group_order: np.ndarray  # (ntendon,) tendon t's row in the groups' concatenation
     wrap_site: np.ndarray  # (nwrap,) the site of each wrap object
     xfrc: bool  # xfrc_applied may be nonzero: mjx's fwd_acceleration accumulates it
     no_passive: bool  # no joint or tendon springs / dampers, gravcomp or fluid: qfrc_passive = 0
@@ -82,8 +78,6 @@ class Plan(NamedTuple):
 
 
 DENSE_NV = 16  # the largest nv whose Cholesky is written out (dense_solve)
-LAYOUTS = ("segments", "soa", "grouped")  # site_tendons' array layouts (site_tendons)
-LAYOUT = "segments"  # the default
 
 
 def _plain_tendon_motors(mj: mujoco.MjModel) -> np.ndarray | None:
@@ -118,16 +112,12 @@ def plan(
     lean_passive: bool = True,
     lean_actuation: bool = True,
     lean_solve: bool = True,
-    layout: str = LAYOUT,
 ) -> Plan:
     """The :class:`Plan` of a host model. ``lean_tendons=False`` / ``skip_armature=False`` /
     ``lean_passive=False`` / ``lean_actuation=False`` / ``lean_solve=False`` keep ``mjx``'s own
     tendon stage / armature terms / passive forces / actuation / Cholesky and Euler step (the
     before rows of the benchmarks); ``xfrc=True`` keeps ``mjx``'s accumulation of
-    ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is rebuilt each step);
-    ``layout`` picks :func:`site_tendons`' array layout (``LAYOUTS``)."""
-    if layout not in LAYOUTS:
-        raise ValueError(f"kinematics.plan: layout {layout!r} is not one of {LAYOUTS}")
+    ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is rebuilt each step)."""
     armature = bool(np.any(mj.tendon_armature != 0)) or not skip_armature
     sites = mj.ntendon > 0 and bool(np.all(mj.wrap_type == _SITE)) and lean_tendons
     anc = np.zeros((mj.nbody, mj.nv))  # anc[b, j]: dof j moves body b
@@ -140,16 +130,11 @@ def plan(
     if sites:
         for t in range(mj.ntendon):
             per.append(mj.wrap_objid[mj.tendon_adr[t] : mj.tendon_adr[t] + mj.tendon_num[t]])
-    # segments grouped by their tendon's segment count, tendon-major within a group
-    counts = sorted({len(ids) - 1 for ids in per})
-    segs, groups, order, rows = [], [], np.zeros(len(per), int), 0
-    first = {}
-    for n in counts:
-        members = [t for t, ids in enumerate(per) if len(ids) - 1 == n]
-        groups.append((len(segs), len(members), n))
-        for t in members:
-            order[t] = rows
-            rows += 1
+    # segments ordered by their tendon's segment count, tendon-major within a count (the
+    # order the H100 rows of benchmarks/results/gpu_2026-12-22d.md were measured with)
+    segs, first = [], {}
+    for n in sorted({len(ids) - 1 for ids in per}):
+        for t in (t for t, ids in enumerate(per) if len(ids) - 1 == n):
             first[t] = len(segs)
             segs += [(per[t][k], per[t][k + 1]) for k in range(n)]
     seg_site = np.array(segs, int).reshape(-1, 2)
@@ -174,15 +159,12 @@ def plan(
     return Plan(
         sites,
         armature,
-        layout,
         seg_site,
         anc[body],
         mj.body_rootid[body],
         (body[:, 0] != body[:, 1]).astype(float),
         ten_seg,
         ten_pad,
-        tuple(groups),
-        order,
         np.asarray(mj.wrap_objid if sites else [], int),
         xfrc,
         passive and lean_passive,
@@ -273,8 +255,8 @@ def _dot3(a, b):  # (..., 3) x (nv, 3) -> (..., nv), as three fused products
 
 
 def _segments(d: mjx.Data, pl: Plan):
-    """Layout "segments": (tendon lengths, tendon Jacobian) from per-segment arrays with the
-    spatial axis minor, the segments' moments (nseg, nv), and a gather-sum into tendons."""
+    """(tendon lengths, tendon Jacobian) from per-segment arrays with the spatial axis minor,
+    the segments' moments (nseg, nv), and a gather-sum into tendons."""
     p = d.site_xpos[pl.seg_site]  # (nseg, 2, 3)
     dif = p[:, 1] - p[:, 0]
     sq = jnp.sum(dif * dif, axis=-1)
@@ -298,71 +280,15 @@ def _segments(d: mjx.Data, pl: Plan):
     return ten_length, ten_j
 
 
-def _soa(d: mjx.Data, pl: Plan):
-    """Per-segment quantities as (component, segment) rows, materialised once: length, unit
-    vector ``v`` and the two ends' ``(p - c) x v`` (10 x nseg)."""
-    x = d.site_xpos.T  # (3, nsite)
-    com = d.subtree_com.T  # (3, nbody)
-    p0, p1 = x[:, pl.seg_site[:, 0]], x[:, pl.seg_site[:, 1]]  # (3, nseg)
-    dif = p1 - p0
-    sq = dif[0] * dif[0] + dif[1] * dif[1] + dif[2] * dif[2]
-    pos = sq > 0
-    length = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)  # safe gradient at 0
-    tiny = length < mujoco.mjMINVAL
-    inv = 1.0 / jnp.where(tiny, 1.0, length)
-    one = jnp.array([1.0, 0.0, 0.0], dif.dtype)[:, None]
-    vec = jnp.where(tiny, one, dif * inv)  # (3, nseg)
-
-    def cross(r, v):
-        return jnp.stack(
-            [r[1] * v[2] - r[2] * v[1], r[2] * v[0] - r[0] * v[2], r[0] * v[1] - r[1] * v[0]]
-        )
-
-    w0 = cross(p0 - com[:, pl.seg_root[:, 0]], vec)
-    w1 = cross(p1 - com[:, pl.seg_root[:, 1]], vec)
-    return jax.lax.optimization_barrier((length, vec, w0, w1))
-
-
-def _moment_t(d: mjx.Data, pl: Plan, vec, w0, w1):
-    """The segments' moments, transposed: (nv, nseg), from the (component, segment) rows."""
-    ang, lin = d.cdof[:, :3], d.cdof[:, 3:]  # (nv, 3)
-    m0, m1 = pl.seg_mask[:, 0].T, pl.seg_mask[:, 1].T  # (nv, nseg)
-    lv = sum(lin[:, k, None] * vec[k] for k in range(3))
-    e0 = (lv + sum(ang[:, k, None] * w0[k] for k in range(3))) * m0
-    e1 = (lv + sum(ang[:, k, None] * w1[k] for k in range(3))) * m1
-    return (e1 - e0) * pl.seg_moving
-
-
 def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     """``mjx``'s ``smooth.tendon`` for tendons that are chains of sites (module docstring).
 
-    A segment's moment is computed from its unit vector and its ends' positions by element-wise
-    products over the 3 spatial axes, then segments are summed into tendons; the three layouts
-    (``pl.layout``) differ only in how XLA is given the arrays (benchmarks/results/):
-
-    * ``segments``: per-segment arrays, spatial axis minor; a gather-sum of the (nseg, nv)
-      moments into tendons.
-    * ``soa``: the per-segment quantities as (component, segment) rows materialised once
-      (10 x nseg a world), the moments as (nv, nseg) fused into the gather-sum.
-    * ``grouped``: the same rows; tendons of equal segment count summed by a reshape (no
-      gather), then one static row order back to the model's tendons.
-    """
-    if pl.layout == "segments":
-        ten_length, ten_j = _segments(d, pl)
-    else:
-        length, vec, w0, w1 = _soa(d, pl)
-        mom = _moment_t(d, pl, vec, w0, w1)  # (nv, nseg)
-        if pl.layout == "soa":
-            ten_length = jnp.sum(length[pl.ten_seg] * pl.ten_pad, axis=1)
-            ten_j = jnp.sum(mom[:, pl.ten_seg] * pl.ten_pad, axis=-1).T
-        else:
-            lens, cols = [], []
-            for start, count, n in pl.groups:
-                stop = start + count * n
-                lens.append(length[start:stop].reshape(count, n).sum(-1))
-                cols.append(mom[:, start:stop].reshape(-1, count, n).sum(-1))
-            ten_length = jnp.concatenate(lens)[pl.group_order]
-            ten_j = jnp.concatenate(cols, axis=1)[:, pl.group_order].T
+    Per-segment arrays with the spatial axis minor, each segment's moment ``(nseg, nv)`` by
+    element-wise products over the 3 spatial axes, then a static gather-sum into tendons. (Two
+    other layouts, the per-segment quantities as (component, segment) rows with the tendon
+    sum fused or by equal-count groups, and an earlier per-tendon-slot one, were each slower on
+    an H100: benchmarks/results/gpu_2026-12-22d.md.)"""
+    ten_length, ten_j = _segments(d, pl)
     nwrap = pl.wrap_site.size
     num = np.asarray(m.tendon_num)
     xpos = d.site_xpos[pl.wrap_site]

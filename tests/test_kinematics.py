@@ -110,8 +110,8 @@ def _native(mj: mujoco.MjModel, q, v, u) -> dict:
     }
 
 
-def _ours(mj: mujoco.MjModel, mx, q, v, u, layout: str = K.LAYOUT) -> dict:
-    pl = K.plan(mj, layout=layout)
+def _ours(mj: mujoco.MjModel, mx, q, v, u) -> dict:
+    pl = K.plan(mj)
     d = mjx.make_data(mx).replace(qpos=jnp.asarray(q), qvel=jnp.asarray(v), ctrl=jnp.asarray(u))
     d = K.fwd_position(mx, d, pl)
     d = K.fwd_velocity(mx, d, pl)
@@ -133,13 +133,12 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u, layout: str = K.LAYOUT) -> dict:
     }
 
 
-@pytest.mark.parametrize("layout", K.LAYOUTS)
 @pytest.mark.parametrize("which", ["small", "motors", "rider"])
-def test_stages_match_native_mujoco(which, layout):
+def test_stages_match_native_mujoco(which):
     mj = _load(which)
     mx = mjx.put_model(mj)
     for q, v, u in zip(*_states(mj, 3, seed=7)):
-        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, layout)
+        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u)
         for k, w in want.items():
             g = np.asarray(got[k])
             scale = max(1.0, float(np.max(np.abs(w))))
@@ -154,7 +153,6 @@ def test_small_model_exercises_the_cases():
     assert pl.site_tendons and not pl.armature and not pl.xfrc
     assert (pl.seg_moving == 0).sum() == 1  # c0 -> c1 on the cart
     assert pl.ten_seg.shape == (3, 3) and pl.ten_pad.sum() == 3 + 1 + 2  # padding used
-    assert [g[1:] for g in pl.groups] == [(1, 1), (1, 2), (1, 3)]  # one tendon per count
     assert pl.no_passive and pl.dense_solve and not pl.euler_damping
     assert pl.actuation is None  # a joint motor: mjx's fwd_actuation
     mo = K.plan(mujoco.MjModel.from_xml_string(MOTORS))
@@ -222,11 +220,6 @@ def test_plan_falls_back_to_mjx_where_its_shortcuts_do_not_hold():
     arm = SMALL.replace('<spatial name="t2">', '<spatial name="t2" armature="0.1">')
     assert K.plan(mujoco.MjModel.from_xml_string(arm)).armature
     assert K.plan(mujoco.MjModel.from_xml_string(SMALL), xfrc=True).xfrc
-    with pytest.raises(ValueError, match="layout 'rows' is not one of"):
-        K.plan(mujoco.MjModel.from_xml_string(SMALL), layout="rows")
-
-
-def test_armature_fall_back_matches_native():
     arm = SMALL.replace('<spatial name="t2">', '<spatial name="t2" armature="0.1">')
     mj = mujoco.MjModel.from_xml_string(arm)
     mx = mjx.put_model(mj)
