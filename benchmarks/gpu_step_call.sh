@@ -6,7 +6,9 @@
 #
 #   [BUDGET=570] [VARIANTS=passive,solve] [BEFORE=65536] [BATCHES=16384,65536] [PAPER=10000]
 #   [GRAD=] [PROFILE=65536] [BEFORE_TREE=.before/4d08ae0] bash benchmarks/gpu_step_call.sh OUT
-#   (set a variable empty to skip its rows)
+#   (set a variable empty to skip its rows; make the older tree with
+#    mkdir -p .before/REV && git archive REV mjx_rider models benchmarks tuning | tar -x -C .before/REV
+#    and pass carry [".whl", ".before"] to the device call: .before/ is git-ignored)
 set -u
 out=${1:?usage: gpu_step_call.sh OUT_DIR}
 here=$(cd "$(dirname "$0")" && pwd)

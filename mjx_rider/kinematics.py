@@ -1,8 +1,9 @@
-"""MJX's position, velocity and acceleration stages for the rider, without costs XLA keeps.
+"""MJX's stages of a step for the rider, without costs XLA keeps.
 
-The step of ``mjx_rider.rollout`` runs :func:`fwd_position`, :func:`fwd_velocity` and
-:func:`fwd_acceleration`: the same ``mujoco.mjx`` stages in the same order as ``mjx``'s, with
-three changes, each checked against ``mjx`` and native MuJoCo (``tests/test_kinematics.py``):
+The step of ``mjx_rider.rollout`` runs :func:`fwd_position`, :func:`fwd_velocity`,
+:func:`fwd_actuation`, :func:`fwd_acceleration` and :func:`euler`: the same ``mujoco.mjx``
+stages in the same order as ``mjx``'s, with five changes, each checked against ``mjx`` and
+native MuJoCo (``tests/test_kinematics.py``):
 
 1. **Body frames computed once per body** (:func:`kinematics`). ``mjx``'s ``smooth.kinematics``
    composes each body's orientation as a chain of quaternion products, one per joint from the
@@ -27,7 +28,18 @@ three changes, each checked against ``mjx`` and native MuJoCo (``tests/test_kine
    for every model with tendons, and accumulates ``xfrc_applied`` through a Jacobian per body
    in every step. MuJoCo's C code skips the armature terms when ``A`` is zero; here they are
    skipped then too, and run as ``mjx`` runs them otherwise; the rider never sets
-   ``xfrc_applied`` (:func:`fwd_acceleration`).
+   ``xfrc_applied`` (:func:`fwd_acceleration`). Likewise, where the model has no joint or tendon
+   springs or dampers, gravity compensation or fluid, ``qfrc_passive`` is zero and is not
+   summed (``mjx`` multiplies ``ten_J^T`` by the zero tendon stiffness and damping).
+4. **Plain tendon motors** (:func:`fwd_actuation`). Where every actuator is a stateless
+   fixed-gain tendon motor without bias or clamping, one per tendon (the rider's 76),
+   ``qfrc_actuator = ten_J^T (gear x gain x ctrl)`` is summed over tendons directly, without
+   the transmission's gathered moment matrix and its matrix product.
+5. **The solve and the step** (:func:`chol_solve`, :func:`euler`). For a dense mass matrix of
+   at most ``DENSE_NV`` dofs the Cholesky factor and both triangular solves are written out
+   entry by entry (element-wise over a ``vmap`` batch, no library call); without dof damping
+   the Euler step is the plain semi-implicit advance, as in C ``mj_Euler`` (``mjx``
+   re-factors the unchanged mass matrix and solves again).
 
 :func:`plan` reads the static structure these need from the host ``MjModel``; hinge and slide
 joints only and no mocap bodies (what the rider has): anything else is refused.

@@ -6,8 +6,8 @@ current tendon lengths and velocities without a second forward pass::
     fwd_position -> fwd_velocity -> [sensors, controller, activation, Hill muscles, passive neck,
     vehicle drive]  -> fwd_actuation -> fwd_acceleration -> Euler
 
-(``fwd_position`` / ``fwd_velocity`` / ``fwd_acceleration`` are :mod:`mjx_rider.kinematics`'
-leaner versions of MJX's: the same stages, the same results.)
+(all five stages are :mod:`mjx_rider.kinematics`' leaner versions of MJX's: the same stages,
+the same results.)
 
 The bracket is :func:`mjx_rider.plant.plant_step`, the one definition of the plant that the
 native-MuJoCo oracle test calls too. Before the scan, the head body of the ``mjx.Model`` gets
