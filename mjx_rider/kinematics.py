@@ -166,7 +166,7 @@ def plan(
         and mj.opt.viscosity == 0
         and mj.opt.density == 0
     )
-    dense = mj.nv <= DENSE_NV and mj.opt.jacobian != int(mujoco.mjtJacobian.mjJAC_SPARSE)
+    dense = 0 < mj.nv <= DENSE_NV and mj.opt.jacobian != int(mujoco.mjtJacobian.mjJAC_SPARSE)
     eulerdamp = not mj.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
     return Plan(
         sites,
@@ -392,8 +392,9 @@ def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
 def chol_solve(a: jax.Array, b: jax.Array) -> jax.Array:
     """``a^-1 b`` for a small dense symmetric positive definite ``a`` (n x n): the Cholesky
     factor and both triangular solves written out entry by entry, so that under ``vmap`` the
-    whole solve is element-wise over the batch (one fused loop; a batched library Cholesky of a
-    12 x 12 matrix took 4 kernels and the solves 8 more, benchmarks/results/). A matrix that is
+    whole solve is element-wise over the batch, with no library call (cuSOLVER's batched
+    Cholesky of the rider's 12 x 12 matrix took 4 kernels and its solves 8 more; written out,
+    the step gained 2 % on an H100: benchmarks/results/gpu_2026-12-22d.md). A matrix that is
     not positive definite gives NaN, as the library's does."""
     n = a.shape[-1]
     low = {}
