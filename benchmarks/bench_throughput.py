@@ -105,8 +105,8 @@ VARIANTS = {
     "mjx": "mjx's own fwd_position / fwd_velocity / kinematics (before 2026-12-22)",
     "kinematics": "+ body frames once per body; mjx's tendon stage and armature terms",
     "armature": "+ no zero tendon-armature terms; mjx's tendon stage and xfrc_applied sum",
-    "passive": "+ site tendons (segments layout), no xfrc_applied sum (4be53a8); mjx's "
-               "passive forces, actuation, Cholesky and Euler",
+    "passive": "+ site tendons, no xfrc_applied sum (4be53a8's algorithm, with today's segment "
+               "order and padding); mjx's passive forces, actuation, Cholesky and Euler",
     "solve": "+ no zero passive forces, plain tendon motors; mjx's Cholesky and Euler",
 }
 _OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False)  # mjx's, as before

@@ -9,7 +9,7 @@ The trace is read back with ``jax.profiler.ProfileData`` and its events are summ
 instruction on the device planes (``/device:GPU:N``: one event per kernel launch) or, on a CPU,
 on the host's XLA threads. Printed: the device time of the traced run against its wall time, the
 device time per step of each stage (the named scopes in the kernels' op names:
-``mjx_rider.kinematics``' and ``rollout._step``'s, and ``mjx``'s own ``euler`` ...) and the
+``mjx_rider.kinematics``' and ``rollout._step``'s: ``tendon``, ``euler`` ...) and the
 ``--top`` kernels by total time with their launch count, share and stage. Written to ``DIR``:
 ``kernels.csv`` (every kernel, its stage and op name), ``stages.csv``, ``hlo.txt.gz`` (the
 optimized program) and the raw trace.
