@@ -330,6 +330,26 @@ def tracking_rms(out, measured, mask=None, smooth: bool = False) -> jax.Array:
     return jnp.sqrt(ms + EPS_DEG**2) if smooth else jnp.sqrt(ms)
 
 
+def tracking_peak(out, measured, mask=None, temperature: float | None = None) -> jax.Array:
+    """Peak error (deg): RMS over the measured channels of ``peak(computed) - peak(measured)``,
+    the peak being the largest magnitude over the reference's samples (for a frontal sled run,
+    the head's flexion peak). Injury assessment reads peaks, which ``tracking_rms`` and ISO/TS
+    18571 weigh no more than any other sample.
+
+    ``measured`` and ``mask`` as in :func:`tracking_rms`. ``temperature`` None: the exact max;
+    a number T (deg): the smooth surrogate of the computed peak, ``T logsumexp(|x| / T)``
+    (exceeds the max by at most ``T log L``; ``|x|`` smoothed as ``sqrt(x^2 + T^2)``)."""
+    comp, meas, ch = _window(out, as_reference(measured, mask))
+    peak_meas = jnp.max(jnp.abs(meas), axis=0)
+    if temperature is None:
+        peak_comp = jnp.max(jnp.abs(comp), axis=0)
+    else:
+        T = float(temperature)
+        peak_comp = T * jax.nn.logsumexp(jnp.sqrt(comp**2 + T**2) / T, axis=0)
+    ms = jnp.sum(ch * (peak_comp - peak_meas) ** 2) / jnp.maximum(jnp.sum(ch), 1.0)
+    return jnp.sqrt(ms + EPS_DEG**2) if temperature is not None else jnp.sqrt(ms)
+
+
 def iso_per_channel(out, measured, smooth: bool = False) -> jax.Array:
     """(2,) ISO/TS 18571 overall rating of pitch and roll (exact, or the surrogate)."""
     comp, meas, _ = _window(out, as_reference(measured))

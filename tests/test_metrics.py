@@ -120,3 +120,33 @@ def test_relative_reference_compares_changes_from_the_first_sample():
                                   relative=True)
     err = 0.5 * (head[:, 0] - head[0, 0])
     assert float(metrics.tracking_rms(o, bent)) == pytest.approx(np.sqrt(np.mean(err**2)))
+
+
+def test_tracking_peak_matches_numpy_and_its_surrogate_bounds_it():
+    """The peak error is |max|x_sim| - max|x_meas|| per measured channel, RMS over the channels;
+    a missing channel does not count; the smooth surrogate (used by gradient fits) lies between
+    the exact error and the exact error plus its stated bound (T log L + T)."""
+    from tuning.objectives import Objective
+
+    o = _outputs()
+    start, L = 20, 120
+    sim = np.asarray(o.head)[start:start + L, :2]
+    rng = np.random.default_rng(3)
+    meas = 0.7 * sim + rng.normal(0, 0.3, sim.shape)  # peaks lower than the simulation's
+    err = np.abs(sim).max(0) - np.abs(meas).max(0)
+    both = metrics.make_reference(pitch=meas[:, 0], roll=meas[:, 1], start=start)
+    pitch_only = metrics.make_reference(pitch=meas[:, 0], start=start)
+    assert float(metrics.tracking_peak(o, both)) == pytest.approx(np.sqrt(np.mean(err**2)))
+    assert float(metrics.tracking_peak(o, pitch_only)) == pytest.approx(abs(err[0]))
+    T = 0.5
+    smooth = float(metrics.tracking_peak(o, pitch_only, temperature=T))
+    assert abs(err[0]) <= smooth <= abs(err[0]) + T * np.log(L) + T
+    # the objective term reads the same metric: exact for gradient-free search, smooth otherwise
+    obj = Objective({"tracking_peak": 1.0}, t_from=None, peak_temperature=T)
+    assert float(obj(o, 0, pitch_only, smooth=False)) == pytest.approx(abs(err[0]))
+    assert float(obj(o, 0, pitch_only)) == pytest.approx(smooth)
+    head = jax.numpy.asarray(o.head)
+    g = jax.grad(lambda s: metrics.tracking_peak(
+        o._replace(head=head.at[:, 0].multiply(s)), pitch_only, temperature=T))(1.0)
+    # d(peak error)/d(scale of the simulated pitch) = sign(err) * peak of |sim pitch| (smoothly)
+    assert np.isfinite(float(g)) and float(g) == pytest.approx(np.abs(sim[:, 0]).max(), rel=0.05)

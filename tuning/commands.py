@@ -248,7 +248,8 @@ def add_subcommands(sub) -> None:
                         "(markers zeroed at the start, as in the NBDL sled runs): compare the "
                         "simulated change from that sample")
     f.add_argument("--objective", default="tracking_rms=1", metavar="TERM=W,...",
-                   help="the loss: a tracking term (tracking_rms, deg, or tracking_iso) plus "
+                   help="the loss: a tracking term (tracking_rms, deg, tracking_peak, deg, or "
+                        "tracking_iso) plus "
                         "optional terms over the whole recording, lead-in included, e.g. "
                         "tracking_rms=1,activation_ripple=30 (no limit cycle at rest)")
     f.add_argument("--no-uncertainty", action="store_true", help="skip the uncertainty")
@@ -313,7 +314,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
     objective = Objective(parse_objective(a.objective), t_from=None)
     if not objective.needs_reference:
         raise InputError(f"--objective {a.objective!r}: a fit needs a tracking term "
-                         "(tracking_rms or tracking_iso)")
+                         "(tracking_rms, tracking_peak or tracking_iso)")
     config = FitConfig(holdout=tuple(a.holdout), settings=_settings(a), lead_in=a.lead_in,
                        relative=a.relative_angles, objective=objective,
                        uncertainty=not a.no_uncertainty, plots=not a.no_plots,

@@ -213,8 +213,9 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
     cfg = _manifest_config(model, trials, held, spec, search_cfg, config, prepared)
     rd = _open_run(run, cfg, trials, search_cfg.seed)
     if not config.objective.needs_reference or config.objective.t_from is not None:
-        raise InputError("fit: the objective needs a tracking term (tracking_rms or "
-                         "tracking_iso) and the whole recording as its window (t_from=None)")
+        raise InputError("fit: the objective needs a tracking term (tracking_rms, "
+                         "tracking_peak or tracking_iso) and the whole recording as its "
+                         "window (t_from=None)")
     loss_batch, loss_single = _losses(spec, model, fit_prep, config.settings, config.objective)
     timings["prepare_s"] = time.perf_counter() - t_start
 

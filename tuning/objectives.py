@@ -19,6 +19,9 @@ the reports use the same functions), with the smooth surrogate used on the gradi
   activation above ~80 % of maximum is not physiological for neck muscles); C1.
 * ``tracking_rms``: RMS (deg) of computed minus measured pitch/roll over the reference window,
   missing channels masked out.
+* ``tracking_peak``: ``metrics.tracking_peak``: error (deg) of the computed peak against the
+  measured one, per measured channel (RMS over channels); surrogate: the computed peak as
+  ``T logsumexp(|x| / T)`` (``peak_temperature`` T).
 * ``tracking_iso``: ``1 - R`` with R the ISO/TS 18571 overall rating (mjx_rider/iso18571.py),
   mean over the measured channels; surrogate: ``iso18571_surrogate``.
 
@@ -62,6 +65,7 @@ __all__ = [
     "tilt",
     "time_weights",
     "tracking_iso",
+    "tracking_peak",
     "tracking_rms",
     "upright_peak",
     "upright_rms",
@@ -76,9 +80,10 @@ TERMS = (
     "activation_rate",
     "activation_ripple",
     "tracking_rms",
+    "tracking_peak",
     "tracking_iso",
 )
-TRACKING = ("tracking_rms", "tracking_iso")
+TRACKING = ("tracking_rms", "tracking_peak", "tracking_iso")
 CHANNELS = ("pitch", "roll")
 _EPS_DEG = metrics.EPS_DEG
 
@@ -99,6 +104,7 @@ Reference = metrics.Reference
 make_reference = metrics.make_reference
 as_reference = metrics.as_reference
 tracking_rms = metrics.tracking_rms
+tracking_peak = metrics.tracking_peak
 iso_per_channel = metrics.iso_per_channel
 tracking_iso = metrics.tracking_iso
 
@@ -187,6 +193,9 @@ class Objective:
                 vals[k] = activation_ripple(outputs, w)
             elif k == "tracking_rms":
                 vals[k] = tracking_rms(outputs, reference, smooth=smooth)
+            elif k == "tracking_peak":
+                vals[k] = tracking_peak(outputs, reference,
+                                        temperature=self.peak_temperature if smooth else None)
             elif k == "tracking_iso":
                 vals[k] = tracking_iso(outputs, reference, smooth=smooth)
         return vals

@@ -1,0 +1,44 @@
+#!/usr/bin/env bash
+# One device call (<= ~580 s) of issue 10's NBDL fits on a GPU: `run.sh fit-cmaes` once per
+# variant, one after another, each under its share of the budget, into OUT/<variant>/. The
+# compilation cache is shared (variants of equal shapes reuse the compile). Per-trial PNGs are
+# removed at the end (few files come back from a device call; `mjx-rider validate` redraws them).
+#
+#   [BUDGET=560] [POP=32] [GENS=80] [VARIANTS="base peak peak_lead2"] \
+#     bash experiments/nbdl_fit/gpu_fit_call.sh OUT
+#
+# variants (name: objective, lead-in; all with spec_nbdl.json, the 14 fitted / 6 held-out runs):
+#   base        tracking_rms=1,activation_ripple=30, 0.5 s: the adopted CPU fit's loss, the GPU's search size
+#   peak        + tracking_peak=0.5 (the flexion peak's error, deg), 0.5 s
+#   peak_lead2  the same with a 2 s lead-in (the ripple term then sees a reflex limit cycle at rest)
+#   lead2       tracking_rms=1,activation_ripple=30, 2 s
+# The NBDL 15 g runs are not read: run.sh reads experiments/data/nbdl (8 g and 12 g only).
+set -u
+out=${1:?usage: gpu_fit_call.sh OUT_DIR}
+here=$(cd "$(dirname "$0")" && pwd)
+budget=${BUDGET:-560}
+t0=$SECONDS
+left() { echo $((budget - (SECONDS - t0))); }
+read -r -a variants <<< "${VARIANTS:-base peak peak_lead2}"
+mkdir -p "$out"
+export PYTHONUNBUFFERED=1 MJX_RIDER_JAX_CACHE=${MJX_RIDER_JAX_CACHE:-/tmp/mjx_rider_jc_nbdl}
+export PYTHON=${PYTHON:-python3} POP=${POP:-32} GENS=${GENS:-80}
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
+n=${#variants[@]}
+for i in "${!variants[@]}"; do
+  v=${variants[$i]}
+  share=$(( $(left) / (n - i) ))
+  case $v in
+    base) obj=tracking_rms=1,activation_ripple=30 lead=0.5 ;;
+    peak) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=0.5 ;;
+    peak_lead2) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=2 ;;
+    lead2) obj=tracking_rms=1,activation_ripple=30 lead=2 ;;
+    *) echo "unknown variant $v" >&2; exit 2 ;;
+  esac
+  echo "== $v: FIT_OBJ=$obj FIT_LEAD_IN=$lead POP=$POP GENS=$GENS (limit $share s)"
+  FIT_OBJ=$obj FIT_LEAD_IN=$lead LIMIT_fit_cmaes=$share bash "$here/run.sh" "$out/$v" fit-cmaes
+  tail -n 3 "$out/$v/fit-cmaes.log"
+done
+find "$out" -name '*.png' -delete
+rm -rf "$out"/*/jax_cache
+echo "== done after $((SECONDS - t0)) s"
