@@ -350,6 +350,19 @@ def tracking_peak(out, measured, mask=None, temperature: float | None = None) ->
     return jnp.sqrt(ms + EPS_DEG**2) if temperature is not None else jnp.sqrt(ms)
 
 
+def onset_tilt(out, measured, smooth: bool = False) -> jax.Array:
+    """The simulated head's tilt from upright (deg, pitch and roll) at the reference's first
+    sample. A relative reference (angles zeroed at that sample, as in the NBDL runs) does not
+    see where the head starts, so a fit to one can start the head bent, e.g. pre-flexed by a
+    co-contraction at rest, and so shorten its flexion from there; the volunteers sat upright.
+    ``smooth`` adds the ``EPS_DEG`` floor inside the root."""
+    ref = as_reference(measured)
+    h = jax.lax.dynamic_index_in_dim(out.head[:, :2], jnp.asarray(ref.start, jnp.int32), 0,
+                                     keepdims=False)
+    s = h[0] ** 2 + h[1] ** 2
+    return jnp.sqrt(s + EPS_DEG**2) if smooth else jnp.sqrt(s)
+
+
 def iso_per_channel(out, measured, smooth: bool = False) -> jax.Array:
     """(2,) ISO/TS 18571 overall rating of pitch and roll (exact, or the surrogate)."""
     comp, meas, _ = _window(out, as_reference(measured))

@@ -150,3 +150,21 @@ def test_tracking_peak_matches_numpy_and_its_surrogate_bounds_it():
         o._replace(head=head.at[:, 0].multiply(s)), pitch_only, temperature=T))(1.0)
     # d(peak error)/d(scale of the simulated pitch) = sign(err) * peak of |sim pitch| (smoothly)
     assert np.isfinite(float(g)) and float(g) == pytest.approx(np.abs(sim[:, 0]).max(), rel=0.05)
+
+
+def test_onset_tilt_reads_the_head_at_the_references_first_sample():
+    """The tilt at the reference's start, whatever the (relative) reference holds: a relative
+    tracking error is blind to it, the onset term is not."""
+    from tuning.objectives import Objective
+
+    o = _outputs()
+    start, L = 10, 50
+    head = np.asarray(o.head)
+    rel = metrics.make_reference(pitch=head[start:start + L, 0] - head[start, 0], start=start,
+                                 relative=True)
+    want = np.hypot(head[start, 0], head[start, 1])
+    assert want > 1.0  # the made-up head is bent there
+    assert float(metrics.tracking_rms(o, rel)) == pytest.approx(0.0, abs=1e-12)
+    assert float(metrics.onset_tilt(o, rel)) == pytest.approx(want)
+    obj = Objective({"tracking_rms": 1.0, "onset_tilt": 2.0}, t_from=None)
+    assert float(obj(o, 0, rel, smooth=False)) == pytest.approx(2 * want)

@@ -22,6 +22,8 @@ the reports use the same functions), with the smooth surrogate used on the gradi
 * ``tracking_peak``: ``metrics.tracking_peak``: error (deg) of the computed peak against the
   measured one, per measured channel (RMS over channels); surrogate: the computed peak as
   ``T logsumexp(|x| / T)`` (``peak_temperature`` T).
+* ``onset_tilt``: ``metrics.onset_tilt``: the head's tilt from upright (deg) at the reference's
+  first sample: a relative reference does not see a head that starts bent.
 * ``tracking_iso``: ``1 - R`` with R the ISO/TS 18571 overall rating (mjx_rider/iso18571.py),
   mean over the measured channels; surrogate: ``iso18571_surrogate``.
 
@@ -61,6 +63,7 @@ __all__ = [
     "as_reference",
     "effort",
     "make_reference",
+    "onset_tilt",
     "settling_time",
     "tilt",
     "time_weights",
@@ -82,8 +85,10 @@ TERMS = (
     "tracking_rms",
     "tracking_peak",
     "tracking_iso",
+    "onset_tilt",
 )
-TRACKING = ("tracking_rms", "tracking_peak", "tracking_iso")
+# the terms that read a Reference (onset_tilt reads its first sample's index)
+TRACKING = ("tracking_rms", "tracking_peak", "tracking_iso", "onset_tilt")
 CHANNELS = ("pitch", "roll")
 _EPS_DEG = metrics.EPS_DEG
 
@@ -105,6 +110,7 @@ make_reference = metrics.make_reference
 as_reference = metrics.as_reference
 tracking_rms = metrics.tracking_rms
 tracking_peak = metrics.tracking_peak
+onset_tilt = metrics.onset_tilt
 iso_per_channel = metrics.iso_per_channel
 tracking_iso = metrics.tracking_iso
 
@@ -193,6 +199,8 @@ class Objective:
                 vals[k] = activation_ripple(outputs, w)
             elif k == "tracking_rms":
                 vals[k] = tracking_rms(outputs, reference, smooth=smooth)
+            elif k == "onset_tilt":
+                vals[k] = onset_tilt(outputs, reference, smooth=smooth)
             elif k == "tracking_peak":
                 vals[k] = tracking_peak(outputs, reference,
                                         temperature=self.peak_temperature if smooth else None)

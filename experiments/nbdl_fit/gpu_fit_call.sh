@@ -1,8 +1,9 @@
 #!/usr/bin/env bash
 # One device call (<= ~580 s) of issue 10's NBDL fits on a GPU: `run.sh fit-cmaes` once per
 # variant, one after another, each under its share of the budget, into OUT/<variant>/. The
-# compilation cache is shared (variants of equal shapes reuse the compile). Per-trial PNGs are
-# removed at the end (few files come back from a device call; `mjx-rider validate` redraws them).
+# compilation cache is shared (variants of equal shapes reuse the compile). The results go back
+# as one archive, OUT/nbdl_fits.tar.gz (a device call returns at most 8 files, 2 folders down),
+# without the per-trial PNGs and the search's checkpoints (`mjx-rider validate` redraws the plots).
 #
 #   [BUDGET=560] [POP=32] [GENS=80] [VARIANTS="base peak peak_lead2"] \
 #     bash experiments/nbdl_fit/gpu_fit_call.sh OUT
@@ -12,6 +13,9 @@
 #   peak        + tracking_peak=0.5 (the flexion peak's error, deg), 0.5 s
 #   peak_lead2  the same with a 2 s lead-in (the ripple term then sees a reflex limit cycle at rest)
 #   lead2       tracking_rms=1,activation_ripple=30, 2 s
+#   *_onset     the variant plus onset_tilt=1 (deg: the head's tilt at sled onset; the relative
+#               angles do not see a head that starts pre-flexed, which the variants above used)
+#   lead2_onset_r100  lead2_onset with activation_ripple=100
 # The NBDL 15 g runs are not read: run.sh reads experiments/data/nbdl (8 g and 12 g only).
 set -u
 out=${1:?usage: gpu_fit_call.sh OUT_DIR}
@@ -33,6 +37,9 @@ for i in "${!variants[@]}"; do
     peak) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=0.5 ;;
     peak_lead2) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=2 ;;
     lead2) obj=tracking_rms=1,activation_ripple=30 lead=2 ;;
+    lead2_onset) obj=tracking_rms=1,activation_ripple=30,onset_tilt=1 lead=2 ;;
+    lead2_onset_r100) obj=tracking_rms=1,activation_ripple=100,onset_tilt=1 lead=2 ;;
+    peak_lead2_onset) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30,onset_tilt=1 lead=2 ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;
   esac
   echo "== $v: FIT_OBJ=$obj FIT_LEAD_IN=$lead POP=$POP GENS=$GENS (limit $share s)"
@@ -40,5 +47,6 @@ for i in "${!variants[@]}"; do
   tail -n 3 "$out/$v/fit-cmaes.log"
 done
 find "$out" -name '*.png' -delete
-rm -rf "$out"/*/jax_cache
+rm -rf "$out"/*/jax_cache "$out"/*/fit_cmaes/search/checkpoint*
+tar -czf "$out/nbdl_fits.tar.gz" -C "$out" --exclude=nbdl_fits.tar.gz .
 echo "== done after $((SECONDS - t0)) s"
