@@ -1,0 +1,46 @@
+#!/usr/bin/env bash
+# One device call (<= ~560 s) on the reverse pass's compile (issue 12's 1024-gradient mark):
+#   a_cold     bench_throughput's forward 65,536 and gradient 1024 rows, empty compilation cache
+#   b_cached   the gradient row again in a new process with a_cold's caches (JAX's compilation
+#              cache and mjx_rider.aot's exported reverse pass): what a user's second run pays
+#   c_autotune the a_cold rows with XLA_FLAGS=--xla_gpu_autotune_level=0 and another empty cache:
+#              how much of the cold compile is XLA's GPU autotuning, and what the step loses
+# Each step runs bench_throughput.py (native MuJoCo baseline rows included) into OUT/<step>/;
+# the results come back as OUT/grad_compile.tar.gz (no PNGs).
+#
+#   [BUDGET=560] [STEPS="a_cold b_cached c_autotune"] bash benchmarks/gpu_grad_compile_call.sh OUT
+set -u
+out=${1:?usage: gpu_grad_compile_call.sh OUT_DIR}
+here=$(cd "$(dirname "$0")" && pwd)
+root=$(cd "$here/.." && pwd)
+export PYTHONUNBUFFERED=1
+PYTHON=${PYTHON:-python3}
+budget=${BUDGET:-560}
+t0=$SECONDS
+left() { echo $((budget - (SECONDS - t0))); }
+read -r -a steps <<< "${STEPS:-a_cold b_cached c_autotune}"
+mkdir -p "$out"
+nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
+bench() {  # name cache_dir batches [env...]
+  local name=$1 cache=$2 batches=$3
+  shift 3
+  local lim=$(( $(left) - 10 ))
+  echo "== $name: forward [$batches] + gradient 1024, cache $cache, env [$*] (limit $lim s)"
+  local s0=$SECONDS
+  env "$@" MJX_RIDER_JAX_CACHE="$cache" PYTHONPATH="$root:${PYTHONPATH:-}" timeout -k 5 "$lim" \
+    "$PYTHON" "$here/bench_throughput.py" --batches "$batches" --grad-batches 1024 --paper 0 \
+    --variants "" --out "$out/$name" 2>&1 | grep -v warp
+  echo "== $name: process wall $((SECONDS - s0)) s"
+}
+for s in "${steps[@]}"; do
+  case $s in
+    a_cold) rm -rf /tmp/jc_grad_a; bench a_cold /tmp/jc_grad_a 65536 ;;
+    b_cached) bench b_cached /tmp/jc_grad_a "" ;;
+    c_autotune) rm -rf /tmp/jc_grad_c
+      bench c_autotune /tmp/jc_grad_c 65536 XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_autotune_level=0" ;;
+    *) echo "unknown step $s" >&2; exit 2 ;;
+  esac
+done
+find "$out" -name '*.png' -delete
+tar -czf /tmp/grad_compile.tar.gz -C "$out" . && mv /tmp/grad_compile.tar.gz "$out/"
+echo "== done after $((SECONDS - t0)) s"
