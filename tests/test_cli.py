@@ -121,6 +121,22 @@ def test_fit_unknown_holdout_and_empty_dir(tmp_path, capsys):
     assert str(empty) in _error_line(capsys)
 
 
+def test_fit_with_relative_angles_notes_the_unseen_onset(tmp_path, capsys):
+    """--relative-angles without onset_tilt in the loss: a note says what the loss cannot see
+    (the run then stops at its contradictory --force --resume, before anything is compiled);
+    with the term, no note."""
+    t = np.arange(0, 0.5, 0.01)
+    write_table(tmp_path / "S02_ok.csv", {"time_s": t, "sled_ax_mps2": 0 * t,
+                                          "head_pitch_deg": 0 * t})
+    for obj, noted in (("tracking_rms=1", True), ("tracking_rms=1,onset_tilt=1", False)):
+        rc = cli.main(["fit", "--trials", str(tmp_path / "S02_ok.csv"), "--relative-angles",
+                       "--objective", obj, "--out", str(tmp_path / "run"), "--force",
+                       "--resume", "--no-progress"])
+        assert rc == 2
+        err = capsys.readouterr().err
+        assert ("note: --relative-angles" in err and "onset_tilt=1" in err) is noted, err
+
+
 def test_fit_objective_needs_a_tracking_term(tmp_path, capsys):
     t = np.arange(0, 0.5, 0.01)
     write_table(tmp_path / "S02_ok.csv", {"time_s": t, "sled_ax_mps2": 0 * t,

@@ -237,6 +237,12 @@ def _check_identified(rep, spec, truth, trial, tmp_path, model):
     png = (tmp_path / tr.plot).read_bytes()
     assert png[:4] == b"\x89PNG"
     assert (tmp_path / "report.md").read_text().startswith(f"# Fit ({rep.method})")
+    # the head's tilt at the trial's first sample, reported per trial: the fitted set's own
+    # rollout read at the reference's start
+    ((fo, _, _),) = make_batch(model, [pt.scenario], SETTINGS).simulate(p)
+    h = np.asarray(fo.head)[int(pt.reference.start)]
+    assert tr.onset_tilt_deg == pytest.approx(float(np.hypot(h[0], h[1])), rel=1e-5, abs=1e-4)
+    assert "head tilt at the first sample (deg)" in (tmp_path / "report.md").read_text()
     man = json.loads((tmp_path / "manifest.json").read_text())
     assert man["config"]["fit"]["method"] == rep.method
     assert man["inputs"][f"trial:{trial.name}"]["sha256"] == trial.sha256

@@ -134,3 +134,23 @@ def test_nbdl_metrics_compare_changes_from_onset():
     assert r["peak_deg"] == pytest.approx(70.0, abs=1e-3)
     assert r["peak_time_s"] == pytest.approx(0.21, abs=1.5e-3)
     assert r["iso18571"] == pytest.approx(1.0, abs=1e-6) and r["rms_deg"] < 1e-9
+
+
+def test_nbdl_onset_row_flags_a_head_that_starts_bent():
+    """The peak and ISO rows compare changes from onset; the onset row rates the model head's
+    absolute pitch there against the volunteers' upright start (+-5 deg): a run that starts
+    8.3 deg flexed (the 2026-12-15 fit's head, caught mid-oscillation) fails it."""
+    from mjx_rider.validation import cases
+
+    def run(onset):
+        return {"severity": "8g", "peak_deg": 80.0, "peak_time_s": 0.21, "iso18571": 0.8,
+                "onset_pitch_deg": onset}
+
+    def onset_row(per_run):
+        (row,) = [r for r in cases.nbdl_rows(per_run, "default") if "onset" in r.quantity]
+        return row
+
+    bent = onset_row({"a": run(0.2), "b": run(8.3)})
+    assert bent.passed is False and bent.rating == "every run in range (1/2)"
+    assert bent.value == "4.2 (0.2..8.3)" and bent.target == "-5 .. 5"
+    assert onset_row({"a": run(0.2), "b": run(-4.9)}).passed is True

@@ -316,6 +316,11 @@ def cmd_fit(a: argparse.Namespace) -> int:
     if not objective.needs_reference:
         raise InputError(f"--objective {a.objective!r}: a fit needs a tracking term "
                          "(tracking_rms, tracking_peak or tracking_iso)")
+    if a.relative_angles and not objective.terms.get("onset_tilt", 0) > 0:
+        _log("note: --relative-angles compares changes from each trial's first sample, so the "
+             "loss does not see where the head starts: a fit can start it bent (pre-flexed by "
+             "co-contraction) and flex less from there; add onset_tilt=1 to --objective (the "
+             "report lists the tilt per trial)")
     config = FitConfig(holdout=tuple(a.holdout), settings=_settings(a), lead_in=a.lead_in,
                        relative=a.relative_angles, objective=objective,
                        uncertainty=not a.no_uncertainty, plots=not a.no_plots,

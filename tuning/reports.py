@@ -33,6 +33,9 @@ class TrialReport:
     status: str
     n_samples: int
     plot: str | None = None
+    # the head's tilt from upright (deg) at the trial's first sample (metrics.onset_tilt): with
+    # relative angles the RMS and ISO cannot see a head that starts bent
+    onset_tilt_deg: float | None = None
 
 
 @dataclasses.dataclass
@@ -102,14 +105,17 @@ class FitReport:
             std = "-" if d["std"] is None else f"{d['std']:.3g}"
             lines.append(f"| {n} | {d['value']:.5g} | {std} | [{d['lo']:g}, {d['hi']:g}] |")
         lines += ["", "| trial | set | status | RMS pitch (deg) | RMS roll (deg) | ISO pitch | "
-                  "ISO roll |", "|---|---|---|---|---|---|---|"]
+                  "ISO roll | head tilt at the first sample (deg) |",
+                  "|---|---|---|---|---|---|---|---|"]
         for t in self.trials:
             def f(d, k):
                 v = d.get(k)
                 return "-" if v is None or not np.isfinite(v) else f"{v:.3f}"
 
+            onset = "-" if t.onset_tilt_deg is None else f"{t.onset_tilt_deg:.1f}"
             lines.append(f"| {t.name} | {t.role} | {t.status} | {f(t.rms_deg, 'pitch')} | "
-                         f"{f(t.rms_deg, 'roll')} | {f(t.iso, 'pitch')} | {f(t.iso, 'roll')} |")
+                         f"{f(t.rms_deg, 'roll')} | {f(t.iso, 'pitch')} | {f(t.iso, 'roll')} | "
+                         f"{onset} |")
         lines += ["", "| set | trials | mean RMS (deg) | mean ISO |", "|---|---|---|---|"]
         for role, s in self.summary.items():
             lines.append(f"| {role} | {s['n_trials']} | {_fmt(s['rms_deg'])} | "

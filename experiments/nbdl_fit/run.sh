@@ -19,7 +19,9 @@
 # CMA-ES), STEPS (fit gradient), TPOP, TGENS (tune), LIMIT_<step> (s) per step; QUICK=1 makes a
 # CPU smoke run (2+2 runs, tiny searches). FIT_SPEC (default spec_nbdl.json; spec_nbdl_fv.json
 # also frees the muscles' force-velocity curve), FIT_OBJ, FIT_LEAD_IN (s, default 0.5; 2 lets the
-# ripple term see a reflex limit cycle that takes ~1 s to grow), TUNE_FLAGS, OBJ override the
+# ripple term see a reflex limit cycle that takes ~1 s to grow; with relative angles add
+# onset_tilt=1 to FIT_OBJ, or a large search starts the head pre-flexed: experiments/README.md,
+# *The fit on a GPU*), TUNE_FLAGS, OBJ override the
 # losses and options (defaults: the 2026-12-15 runs of experiments/README.md). Each step runs under `timeout`; a step cut off by its
 # limit resumes with the same command (the fits and tunes checkpoint: RESUME=1).
 set -u

@@ -72,8 +72,9 @@ def yaw_rows(res: dict) -> list[Row]:
 
 
 def nbdl_rows(per_run: dict, label: str) -> list[Row]:
-    """Per severity: every run's peak and its time inside the volunteers' range, and the mean
-    ISO/TS 18571 rating."""
+    """Per severity: every run's peak and its time inside the volunteers' range, the mean
+    ISO/TS 18571 rating, and the model head's pitch at sled onset (upright, as the
+    volunteers sat: the other rows compare changes from onset and do not see it)."""
     rows = []
     for sev, (peak_t, time_t) in T.NBDL_PEAK.items():
         runs = [v for v in per_run.values() if v["severity"] == sev]
@@ -82,6 +83,7 @@ def nbdl_rows(per_run: dict, label: str) -> list[Row]:
         pk = np.array([r["peak_deg"] for r in runs])
         tm = np.array([r["peak_time_s"] for r in runs])
         iso = np.array([r["iso18571"] for r in runs])
+        onset = np.array([r["onset_pitch_deg"] for r in runs])
         case = f"NBDL {sev} frontal ({len(runs)} runs)"
 
         def inside(x, t):
@@ -99,6 +101,10 @@ def nbdl_rows(per_run: dict, label: str) -> list[Row]:
             Row(case, "ISO/TS 18571 head pitch: mean (min..max)", label,
                 f"{iso.mean():.3f} ({iso.min():.3f}..{iso.max():.3f})", f">= {T.ISO_MIN:.2f}",
                 "ISO/TS 18571 (mean)", bool(iso.mean() >= T.ISO_MIN), T.ISO_SOURCE),
+            Row(case, "head pitch at sled onset (deg): mean (min..max)", label,
+                f"{onset.mean():.1f} ({onset.min():.1f}..{onset.max():.1f})", T.NBDL_ONSET.text,
+                f"every run in range ({inside(onset, T.NBDL_ONSET)}/{len(onset)})",
+                inside(onset, T.NBDL_ONSET) == len(onset), T.NBDL_ONSET.source),
         ]
     return rows
 

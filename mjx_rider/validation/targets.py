@@ -69,6 +69,12 @@ NBDL_PEAK = {
 # runs). ISO/TS 18571's own classes: > 0.94 excellent, > 0.80 good, > 0.58 fair.
 ISO_MIN = 0.70
 ISO_SOURCE = "ISO/TS 18571 vs each run's head pitch; 0.70: Correia et al. 2021 / issue 10"
+# The head's posture at sled onset. The measured angles are zeroed there (SOURCE.md), so the
+# peak and ISO rows compare changes from onset and cannot see a model head that starts bent,
+# e.g. pre-flexed by co-contraction or caught mid-oscillation by a reflex limit cycle, and so
+# flexes less from there. The volunteers sat upright, head level; +-5 deg is ours.
+NBDL_ONSET = in_range(-5.0, 5.0, "NBDL volunteers sat upright (SOURCE.md: angles zeroed at "
+                      "onset); +-5 deg ours", "-5 .. 5")
 
 PAPER = "the paper (shared/paper), figures 7-12 (SCIENCE.md); ranges for '~' values ours"
 # What the paper reports for its scenarios (SCIENCE.md's table); a "~x" value gets +-5 deg
