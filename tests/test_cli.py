@@ -142,6 +142,7 @@ def test_fit_objective_needs_a_tracking_term(tmp_path, capsys):
     write_table(tmp_path / "S02_ok.csv", {"time_s": t, "sled_ax_mps2": 0 * t,
                                           "head_pitch_deg": 0 * t})
     for obj, where in (("activation_ripple=30", ["--objective", "tracking"]),
+                       ("onset_tilt=1", ["--objective", "tracking"]),  # reads, but tracks nothing
                        ("tracking_rms=1,ripple=3", ["unknown term 'ripple'"])):
         rc = cli.main(["fit", "--trials", str(tmp_path), "--objective", obj, "--out",
                        str(tmp_path / "run")])

@@ -313,7 +313,7 @@ def cmd_fit(a: argparse.Namespace) -> int:
     from tuning.objectives import Objective
 
     objective = Objective(parse_objective(a.objective), t_from=None)
-    if not objective.needs_reference:
+    if not objective.tracks:
         raise InputError(f"--objective {a.objective!r}: a fit needs a tracking term "
                          "(tracking_rms, tracking_peak or tracking_iso)")
     if a.relative_angles and not objective.terms.get("onset_tilt", 0) > 0:

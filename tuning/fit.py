@@ -215,7 +215,7 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
     fit_prep = [prepared[t.name] for t in fit_set]
     cfg = _manifest_config(model, trials, held, spec, search_cfg, config, prepared)
     rd = _open_run(run, cfg, trials, search_cfg.seed)
-    if not config.objective.needs_reference or config.objective.t_from is not None:
+    if not config.objective.tracks or config.objective.t_from is not None:
         raise InputError("fit: the objective needs a tracking term (tracking_rms, "
                          "tracking_peak or tracking_iso) and the whole recording as its "
                          "window (t_from=None)")

@@ -87,8 +87,9 @@ TERMS = (
     "tracking_iso",
     "onset_tilt",
 )
-# the terms that read a Reference (onset_tilt reads its first sample's index)
-TRACKING = ("tracking_rms", "tracking_peak", "tracking_iso", "onset_tilt")
+TRACKING = ("tracking_rms", "tracking_peak", "tracking_iso")
+# the terms that read a Reference: the tracking ones, and onset_tilt (its first sample's index)
+READS_REFERENCE = (*TRACKING, "onset_tilt")
 CHANNELS = ("pitch", "roll")
 _EPS_DEG = metrics.EPS_DEG
 
@@ -169,6 +170,11 @@ class Objective:
 
     @property
     def needs_reference(self) -> bool:
+        return any(k in READS_REFERENCE for k, _ in self._active)
+
+    @property
+    def tracks(self) -> bool:
+        """Whether a term compares the outputs with the reference's samples (a fit needs one)."""
         return any(k in TRACKING for k, _ in self._active)
 
     def weights(self, outputs: Outputs, t_offset=0.0, mask=None) -> jax.Array:
@@ -180,7 +186,7 @@ class Objective:
         w = self.weights(outputs, t_offset, mask)
         vals = {}
         for k, _ in self._active:
-            if k in TRACKING and reference is None:
+            if k in READS_REFERENCE and reference is None:
                 raise ValueError(f"objective term {k} needs a reference")
             if k == "upright_rms":
                 vals[k] = upright_rms(outputs, w, smooth)
