@@ -13,8 +13,9 @@
 #   peak        + tracking_peak=0.5 (the flexion peak's error, deg), 0.5 s
 #   peak_lead2  the same with a 2 s lead-in (the ripple term then sees a reflex limit cycle at rest)
 #   lead2       tracking_rms=1,activation_ripple=30, 2 s
-#   *_onset     the variant plus onset_tilt=1 (deg: the head's tilt at sled onset; the relative
-#               angles do not see a head that starts pre-flexed, which the variants above used)
+#   lead2_onset, peak_lead2_onset  lead2, peak_lead2 plus onset_tilt=1 (deg: the head's tilt at
+#               sled onset; the relative angles do not see a head that starts pre-flexed, which
+#               the variants above used: experiments/README.md, *The fit on a GPU*)
 #   lead2_onset_r100  lead2_onset with activation_ripple=100
 # The NBDL 15 g runs are not read: run.sh reads experiments/data/nbdl (8 g and 12 g only).
 set -u
@@ -47,6 +48,6 @@ for i in "${!variants[@]}"; do
   tail -n 3 "$out/$v/fit-cmaes.log"
 done
 find "$out" -name '*.png' -delete
-rm -rf "$out"/*/jax_cache "$out"/*/fit_cmaes/search/checkpoint*
-tar -czf "$out/nbdl_fits.tar.gz" -C "$out" --exclude=nbdl_fits.tar.gz .
+rm -rf "$out"/*/jax_cache "$out"/*/fit_cmaes/search/ckpt_*
+tar -czf /tmp/nbdl_fits.tar.gz -C "$out" . && mv /tmp/nbdl_fits.tar.gz "$out/"
 echo "== done after $((SECONDS - t0)) s"
