@@ -5,7 +5,8 @@ cannot see a head that leans before the sled moves; this figure shows it.
 
     mjx-rider simulate --scenario experiments/data/nbdl/nbdl_8g_frontal_1587.csv --no-compare \\
         --params FIT/result.json --out SIM_DIR          (once per fit)
-    python experiments/nbdl_fit/onset_figure.py --trial experiments/data/nbdl/nbdl_8g_frontal_1587.csv \\
+    python experiments/nbdl_fit/onset_figure.py \\
+        --trial experiments/data/nbdl/nbdl_8g_frontal_1587.csv \\
         NAME=SIM_DIR [NAME=SIM_DIR ...] --out onset.png
 """
 
