@@ -83,6 +83,15 @@ def batch_devices(devices: Sequence | None = None) -> list:
     return list(jax.devices() if distributed.multiprocess() else jax.local_devices())
 
 
+def local_split_devices(devices: Sequence | None = None) -> list:
+    """The devices a single-process program splits a leading axis over (the batched gradient's
+    sets, a gradient fit's starts): :func:`batch_devices`, where there are two or more and this
+    is one process; ``[]`` otherwise (a multi-process program's arrays would have to be
+    assembled from every process's part: not done there)."""
+    devs = batch_devices(devices)
+    return devs if len(devs) >= 2 and jax.process_count() == 1 else []
+
+
 def split_shardings(devices: Sequence) -> tuple[NamedSharding, NamedSharding]:
     """``(split, replicated)`` over a 1-D mesh of ``devices``: an array's leading axis (the
     parameter sets, or a gradient fit's starts) divided among them, and an array copied to all

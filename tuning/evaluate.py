@@ -26,10 +26,10 @@ from mjx_rider import aot, rollout
 from mjx_rider.batch import (
     Batch,
     BatchOptions,
-    batch_devices,
     batch_size,
     broadcast_params,
     estimate_world_bytes,
+    local_split_devices,
     make_batch,
     split_shardings,
     stack_params,
@@ -281,8 +281,8 @@ def _grad_shardings(devices, n_leaves: int):
     """``(n_devices, (in, out) shardings)`` that spread the sets' axis over ``devices`` (default
     the local ones), or ``(1, None)``: one device, or a multi-process program (whose arrays would
     have to be assembled from every process's part: not done here)."""
-    devs = batch_devices(devices)  # the batch layer's choice: the local devices in one process
-    if len(devs) < 2 or jax.process_count() > 1:
+    devs = local_split_devices(devices)
+    if not devs:
         return 1, None
     sets, rep = split_shardings(devs)
     return len(devs), ((sets,) + (rep,) * n_leaves, (sets,) * 5)

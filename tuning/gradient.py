@@ -228,11 +228,11 @@ def spread(starts: dict) -> dict:
     (``jax.sharding``), so the jitted update runs each device's share of the starts; as it is
     with one device, in a multi-process program, or where the number of starts is not a
     multiple of the device count. Placing an already spread state again costs nothing."""
-    from mjx_rider.batch import split_shardings
+    from mjx_rider.batch import local_split_devices, split_shardings
 
-    devs = jax.local_devices()
+    devs = local_split_devices()
     n = jax.tree.leaves(starts)[0].shape[0]
-    if len(devs) < 2 or jax.process_count() > 1 or n % len(devs):
+    if not devs or n % len(devs):
         return starts
     where, _ = split_shardings(devs)
     return jax.tree.map(lambda x: jax.device_put(x, where), starts)
