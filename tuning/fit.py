@@ -26,13 +26,12 @@ import sys
 import time
 from collections.abc import Sequence
 from pathlib import Path
-from types import SimpleNamespace
 from typing import Any, NamedTuple
 
 import jax.numpy as jnp
 import numpy as np
 
-from mjx_rider import metrics, rollout
+from mjx_rider import rollout
 from mjx_rider.batch import BatchOptions, make_batch
 from mjx_rider.csvio import InputError
 from mjx_rider.model import RiderModel
@@ -183,15 +182,13 @@ def _trial_reports(order: Sequence[PreparedTrial], sims, held_names, rd: RunDir 
     reports = []
     for pt, (o, st, _) in zip(order, sims, strict=True):
         role = "holdout" if pt.name in held_names else "fit"
-        rms, iso, comp = trial_metrics(pt, o)
+        rms, iso, comp, onset = trial_metrics(pt, o)
         plot = None
         if plot_dir is not None:
             plot = plot_dir / f"{pt.name}.png"
             plot_trial(plot, pt, comp, role, rms, iso)
             plot = str(plot.relative_to(rd.path))
         chans = tuple(c for c, m in zip(CHANNELS, pt.channels, strict=True) if m)
-        onset = float(metrics.onset_tilt(SimpleNamespace(head=jnp.asarray(np.asarray(o.head))),
-                                         pt.reference))
         reports.append(TrialReport(pt.name, role, pt.trial.input_kind, chans, rms, iso,
                                    rollout.STATUS[st], len(pt.t), plot, onset))
     return reports

@@ -134,10 +134,11 @@ def _fmt(x) -> str:
 
 
 
-def trial_metrics(pt: PreparedTrial, out) -> tuple[dict, dict, np.ndarray]:
-    """``(rms, iso, simulated)``: RMS (deg) per measured channel and over all of them
-    (``"all"``), the ISO/TS 18571 rating per measured channel (``mjx_rider.metrics``), and the
-    simulated pitch/roll at the reference samples."""
+def trial_metrics(pt: PreparedTrial, out) -> tuple[dict, dict, np.ndarray, float]:
+    """``(rms, iso, simulated, onset)``: RMS (deg) per measured channel and over all of them
+    (``"all"``), the ISO/TS 18571 rating per measured channel (``mjx_rider.metrics``), the
+    simulated pitch/roll at the reference samples, and the head's tilt at the first of them
+    (``metrics.onset_tilt``, deg)."""
     o = SimpleNamespace(head=jnp.asarray(np.asarray(out.head)))  # what tracking reads
     ref = pt.reference
     rms = {CHANNELS[i]: float(metrics.tracking_rms(o, ref, mask=np.eye(2)[i]))
@@ -145,7 +146,7 @@ def trial_metrics(pt: PreparedTrial, out) -> tuple[dict, dict, np.ndarray]:
     rms["all"] = float(metrics.tracking_rms(o, ref))
     iso_all = np.asarray(metrics.iso_per_channel(o, ref))
     iso = {CHANNELS[i]: float(iso_all[i]) for i in range(2) if pt.channels[i]}
-    return rms, iso, simulated(pt, out)
+    return rms, iso, simulated(pt, out), float(metrics.onset_tilt(o, ref))
 
 
 def plot_trial(path: Path, pt: PreparedTrial, comp: np.ndarray, role: str, rms: dict,
