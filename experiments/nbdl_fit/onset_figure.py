@@ -19,40 +19,29 @@ from pathlib import Path
 import numpy as np
 
 
-def read_table(path: Path) -> dict[str, np.ndarray]:
-    """A CSV with '#' metadata lines and one header row (the files `simulate` and the NBDL
-    conversion write), as {column: array}."""
-    lines = [ln for ln in path.read_text().splitlines() if ln and not ln.startswith("#")]
-    if len(lines) < 2:
-        raise SystemExit(f"{path}: no data rows")
-    head = lines[0].split(",")
-    data = np.array([[float(x) for x in ln.split(",")] for ln in lines[1:]])
-    return {h: data[:, i] for i, h in enumerate(head)}
-
-
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("sims", nargs="+", metavar="NAME=SIM_DIR",
-                    help="a `mjx-rider simulate` output folder (its active.csv) per fit")
+                    help="a `mjx-rider simulate` output folder (its active.npz) per fit")
     ap.add_argument("--trial", required=True, type=Path, help="the NBDL trial CSV simulated")
     ap.add_argument("--out", required=True, type=Path, help="the PNG to write")
     a = ap.parse_args(argv)
+    from mjx_rider.motion_formats import load_t1_motion
     from mjx_rider.plots import agg
 
     plt = agg()
-    trial = read_table(a.trial)
-    for col in ("time_s", "head_pitch_deg"):
-        if col not in trial:
-            raise SystemExit(f"{a.trial}: no column {col!r}")
+    trial = load_t1_motion(a.trial).columns  # bad input: an InputError naming file and column
+    if "head_pitch_deg" not in trial:
+        raise SystemExit(f"{a.trial}: no head_pitch_deg column (the volunteer's head pitch)")
     fig, ax = plt.subplots(figsize=(8, 4.2))
     t_v = trial["time_s"] - trial["time_s"][0]
     ax.plot(t_v, trial["head_pitch_deg"], "k-", lw=2.2, label="volunteer (zeroed at onset)")
     for spec in a.sims:
         name, _, folder = spec.partition("=")
-        path = Path(folder) / "active.csv"
+        path = Path(folder) / "active.npz"
         if not folder or not path.exists():
-            raise SystemExit(f"{spec!r}: give NAME=SIM_DIR with SIM_DIR/active.csv")
-        sim = read_table(path)
+            raise SystemExit(f"{spec!r}: give NAME=SIM_DIR with SIM_DIR/active.npz")
+        sim = np.load(path)
         t, pitch = sim["time_s"], sim["head_pitch_deg"]
         keep = t <= t_v[-1]
         onset = float(np.interp(0.0, t, pitch))
