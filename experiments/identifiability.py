@@ -1,18 +1,19 @@
 """Identifiability study: can the fit recover known gains, delay and activation dynamics?
 
-    python experiments/identifiability.py [--out experiments/results] [--methods gradient,cmaes]
+    python experiments/identifiability.py [--out experiments/results] [--methods gradient,cmaes,lm]
         [--case full|one|quick] [--noise 0.5] [--seed 0] [--x64]
 
 Synthetic trials are made by the simulator with known parameters (``tuning.fit.synthesize_trial``)
-plus Gaussian noise, then fitted by both methods from a start away from the truth (every free
-value scaled by 1.3 or 0.7, alternately); the table compares fitted with true values, with the
-uncertainty each method reports, and gives the tracking RMS (fit and held-out trial), the
-ISO/TS 18571 rating and the time. Three fit trials load three loops: a 1 g forward sled step
-(the head extends: flexors), a 0.4 g braking plateau (the head flexes: extensors) and a 0.4 g
-left circle (the head rolls right: left rollers); a 0.7 g forward step is held out. Free: the
-nine PID gains of the paper's three loops, the neural delay and the activation / deactivation
-time constants (12 parameters). The information matrix (Gauss-Newton, at the truth) is printed
-too: its standard errors say which parameters the data can pin down at all.
+plus Gaussian noise, then fitted by each method (``cmaes``; ``gradient``: Adam through the rollouts;
+``lm``: Levenberg-Marquardt on the secant Jacobian, tuning.least_squares) from a start away from the
+truth (every free value scaled by 1.3 or 0.7, alternately); the table compares fitted with true
+values, with the uncertainty each method reports, and gives the tracking RMS (fit and held-out
+trial), the ISO/TS 18571 rating and the time. Three fit trials load three loops: a 1 g forward sled
+step (the head extends: flexors), a 0.4 g braking plateau (the head flexes: extensors) and a 0.4 g
+left circle (the head rolls right: left rollers); a 0.7 g forward step is held out. Free: the nine
+PID gains of the paper's three loops, the neural delay and the activation / deactivation time
+constants (12 parameters). The information matrix (Gauss-Newton, at the truth) is printed too: its
+standard errors say which parameters the data can pin down at all.
 
 Cases (``--case``):
 
@@ -68,6 +69,10 @@ def _parse(argv):
     ap.add_argument("--lr-decay", type=float, default=None, help="lr factor per step (SIZES)")
     ap.add_argument("--starts", type=int, default=1,
                     help="gradient starts in one batched call (the given start plus draws)")
+    ap.add_argument("--lm-steps", type=int, default=30,
+                    help="Levenberg-Marquardt iterations at most (it stops when converged)")
+    ap.add_argument("--lm-starts", type=int, default=1,
+                    help="Levenberg-Marquardt starts in one batched call")
     ap.add_argument("--popsize", type=int, default=None, help="CMA-ES population (SIZES)")
     ap.add_argument("--generations", type=int, default=None, help="CMA-ES generations (SIZES)")
     ap.add_argument("--case", choices=CASES, default="full", help="see the module docstring")
@@ -333,11 +338,13 @@ def report_text(st: Study, data: Data, results: dict) -> str:
         "; start: each free "
         "value x1.3 / x0.7 alternately (clipped into the bounds). 'info. std': standard error "
         "from the Gauss-Newton information matrix at the truth (what the data can resolve); "
-        "'std': the uncertainty the method reports (gradient: curvature at its optimum; "
+        "'std': the uncertainty the method reports (gradient, lm: curvature at its optimum; "
         "cmaes: final search spread).", "",
         *_parameter_rows(st, data, results), "", *_summary_rows(st, results), "",
         f"Settings: gradient {a.steps} Adam steps from {a.starts} start(s) in one batched call, "
-        f"lr {a.lr} x {a.lr_decay}^k; cmaes "
+        f"lr {a.lr} x {a.lr_decay}^k; lm at most {a.lm_steps} Levenberg-Marquardt iterations "
+        f"from {a.lm_starts} start(s) (2 x {st.spec.dim} secants and as many damping "
+        "candidates per iteration, each set a batched call); cmaes "
         f"popsize {a.popsize}, {a.generations} generations, sigma0 0.3. Command: "
         f"`python experiments/identifiability.py {' '.join(sys.argv[1:])}`.", "",
     ])
@@ -378,9 +385,10 @@ def fit_all(st: Study, data: Data, methods: list) -> str:
         t0 = time.perf_counter()
         rep = fit(
             st.model, data.trials, st.spec,
-            SearchConfig(method, seed=a.seed, steps=a.steps, lr=a.lr, lr_decay=a.lr_decay,
-                         popsize=a.popsize, generations=a.generations, sigma0=0.3,
-                         starts=a.starts),
+            SearchConfig(method, seed=a.seed, steps=a.lm_steps if method == "lm" else a.steps,
+                         lr=a.lr, lr_decay=a.lr_decay, popsize=a.popsize,
+                         generations=a.generations, sigma0=0.3,
+                         starts=a.lm_starts if method == "lm" else a.starts),
             FitConfig(holdout=tuple(data.holdout), settings=st.settings, lead_in=data.lead_in),
             RunConfig(run, a.resume),
         )

@@ -22,7 +22,9 @@ step (forward + reverse) ~4 s, compiling the gradient ~2 min (the persistent com
 tests/conftest.py, skips it on later runs). Gradient test: 20 Adam steps, ~105 s warm, ~3-4 min
 cold. CMA-ES needs ~130 rollouts (popsize 6, 22 generations: ~6.5 min), so it is marked slow;
 so is the gradient fit since issue 9 (~400 s on 2 loaded cores: over the default suite's
-budget). The resume test uses a 0.3 s case (~75 s).
+budget). Levenberg-Marquardt (tuning.least_squares, secant Jacobian) took 6 iterations, 73
+rollouts, 12 s of search and 25 s in all (2026-12-23, float64, this machine's CPU): it stays in
+the default suite. The resume test uses a 0.3 s case (~75 s).
 """
 
 from __future__ import annotations
@@ -285,6 +287,60 @@ def test_identifiability_cmaes(model, synthetic, tmp_path):
     print(f"cmaes fit: {time.perf_counter() - t0:.1f} s")
     _check_identified(rep, spec, truth, trial, tmp_path, model)
     assert rep.uncertainty["kind"] == "population"
+
+
+# not slow: ~55 s on 2 CPU cores, compile included (its loop is ~12 s: 2 x 6 rollouts per
+# iteration, no reverse pass)
+def test_identifiability_lm(model, synthetic, tmp_path):
+    """Levenberg-Marquardt on the secant Jacobian (tuning.least_squares): the same oracle."""
+    truth, trial = synthetic
+    spec = _spec(truth)
+    t0 = time.perf_counter()
+    rep = fit(
+        model,
+        [trial],
+        spec,
+        SearchConfig("lm", steps=15),
+        FitConfig(settings=SETTINGS, lead_in=LEAD_IN),
+        RunConfig(tmp_path, progress=False),
+    )
+    print(f"lm fit: {time.perf_counter() - t0:.1f} s, {len(rep.history)} iterations, "
+          f"{rep.history[-1]['rollouts']} rollouts")
+    _check_identified(rep, spec, truth, trial, tmp_path, model)
+    assert rep.uncertainty["kind"] == "curvature" and rep.uncertainty["positive_definite"]
+    assert np.all(np.abs(rep.values - np.asarray(spec.values(truth))) < 4 * rep.std)
+    hist = (tmp_path / "search" / "history.csv").read_text().splitlines()
+    assert len(hist) == len(rep.history) + 1 and "lam_median" in hist[0]
+
+
+def test_lm_loss_is_the_fits_objective(model, tiny):
+    """The least-squares path's loss (host residuals of batched rollouts) equals the
+    evaluator's smooth tracking_rms, which CMA-ES and gradient minimise."""
+    from tuning.fit import _least_squares, _losses
+    from tuning.least_squares import losses
+
+    truth, trial, settings = tiny
+    spec = _spec(truth)
+    pt = prepare.prepare_trial(model, trial, settings, 0.1)
+    problem = _least_squares(spec, model, [pt], [pt], SearchConfig("lm"),
+                             FitConfig(settings=settings, lead_in=0.1))
+    zs = np.stack([spec.init_z(), spec.init_z() + 0.3])
+    ours = losses(problem.residuals(zs), problem.groups)
+    loss_batch, _ = _losses(spec, model, [pt], settings)
+    np.testing.assert_allclose(ours, np.asarray(loss_batch(zs)), rtol=1e-9)
+    assert ours[0] != ours[1]
+
+
+def test_lm_refuses_an_objective_that_is_not_least_squares(model, tiny, tmp_path):
+    from mjx_rider.csvio import InputError
+    from tuning.objectives import Objective
+
+    truth, trial, settings = tiny
+    obj = Objective({"tracking_rms": 1.0, "activation_ripple": 30.0}, t_from=None)
+    with pytest.raises(InputError, match=r"method lm.*activation_ripple=30"):
+        fit(model, [trial], _spec(truth), SearchConfig("lm"),
+            FitConfig(settings=settings, lead_in=0.1, objective=obj),
+            RunConfig(tmp_path, progress=False))
 
 
 # ------------------------------------------------------------------------------------------------

@@ -150,7 +150,8 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="cmaes: initial step size in the spec's unconstrained z (z = logit of "
                         "the position inside the bounds; 0.3 ~ 7 %% of the range)")
     p.add_argument("--steps", type=int, default=100, metavar="N",
-                   help="gradient: optimisation steps (a --resume may raise it)")
+                   help="gradient: optimisation steps; lm: iterations at most (it stops when "
+                        "converged); a --resume may raise it")
     p.add_argument("--lr", type=float, default=0.05, metavar="Z",
                    help="gradient: Adam learning rate, in z units per step")
     p.add_argument("--lr-decay", type=float, default=1.0, metavar="F",
@@ -158,7 +159,7 @@ def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument("--clip", type=float, default=1.0, metavar="Z",
                    help="gradient: clip the gradient's global norm to this (0: off)")
     p.add_argument("--restarts", type=int, default=0, metavar="N",
-                   help="cmaes: IPOP restarts; gradient: extra random starts")
+                   help="cmaes: IPOP restarts; gradient, lm: extra random starts")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder")
     p.add_argument("--resume", action="store_true",
                    help="continue the run in --out from its last checkpoint")
@@ -183,6 +184,7 @@ objective terms (tuning.objectives): upright_rms, upright_peak (deg), effort, se
 FIT_EXAMPLES = """examples:
   mjx-rider fit --trials experiments/data/trial_example.csv --out runs/fit1
   mjx-rider fit --trials trials/ --holdout S03_0.4g --method cmaes --out runs/fit2
+  mjx-rider fit --trials trials/ --method lm --out runs/fit4   (Levenberg-Marquardt)
   mjx-rider fit --trials trials/ --spec fit --base plant.json --lead-in 0.5 --out runs/fit3
 trial files: `mjx-rider formats trial`; spec files: `mjx-rider formats spec`.
 """
@@ -230,13 +232,14 @@ def add_subcommands(sub) -> None:
     f = sub.add_parser("fit", help="fit parameters to experimental trials",
                        description="Fit parameters to measured head kinematics (trial CSV "
                                    "files: `mjx-rider formats trial`) by gradient descent "
-                                   "through the rollouts or by CMA-ES; reports RMS and ISO/TS "
-                                   "18571 per trial, fitted and held out.",
+                                   "through the rollouts, by CMA-ES or by Levenberg-Marquardt; "
+                                   "reports RMS and ISO/TS 18571 per trial, fitted and held out.",
                        epilog=FIT_EXAMPLES, formatter_class=HelpFormatter)
     f.add_argument("--trials", nargs="+", required=True, metavar="FILE.csv|DIR",
                    help="trial CSV files or folders of them")
-    f.add_argument("--method", choices=("gradient", "cmaes"), default="gradient",
-                   help="search method")
+    f.add_argument("--method", choices=("gradient", "cmaes", "lm"), default="gradient",
+                   help="search method (lm: Levenberg-Marquardt on the tracking residuals and "
+                        "their secant Jacobian; needs --objective tracking_rms alone)")
     f.add_argument("--holdout", nargs="*", default=[], metavar="NAME",
                    help="trial names (file names without .csv) kept out of the fit, reported")
     f.add_argument("--spec", default="fit", metavar="fit|pid|model|FILE.json",

@@ -2,15 +2,16 @@
 
 :func:`fit` fits a spec's free parameters jointly to the trials (each prepared by
 :mod:`tuning.prepare` into a scenario and a reference on the recorded time base): the loss is the
-mean over the fitted trials of the RMS tracking error (deg; ``Objective({"tracking_rms": 1})``,
-its smooth form ``sqrt(ms + 1e-6 deg^2)``, the exact RMS to ~1e-6 relative, on every path),
-minimised by CMA-ES over batched rollouts or by gradient descent through them
-(:mod:`tuning.search`). It then simulates every trial (fitted and held out) at the fitted
+mean over the fitted trials of the RMS tracking error (deg; ``Objective({"tracking_rms": 1})``, its
+smooth form ``sqrt(ms + 1e-6 deg^2)``, the exact RMS to ~1e-6 relative, on every path), minimised by
+CMA-ES over batched rollouts, by gradient descent through them, or by Levenberg-Marquardt on the
+tracking residuals and their secant Jacobian (:mod:`tuning.search`, :mod:`tuning.least_squares`;
+tracking_rms objectives only). It then simulates every trial (fitted and held out) at the fitted
 parameters, rates each (:mod:`tuning.reports`: RMS and ISO/TS 18571 per channel, a plot) and
-estimates the uncertainty (:mod:`tuning.uncertainty`). With a run folder it writes the manifest,
-the search's checkpoints and history (``search/``), ``result.json`` (its ``"params"`` key is
-``mjx_rider.params.to_dict``, read by ``mjx-rider simulate --params`` and
-``ParamSpec.warm_start``), ``report.md`` and ``plots/``.
+estimates the uncertainty (:mod:`tuning.uncertainty`). With a run folder it writes the manifest, the
+search's checkpoints and history (``search/``), ``result.json`` (its ``"params"`` key is
+``mjx_rider.params.to_dict``, read by ``mjx-rider simulate --params`` and ``ParamSpec.warm_start``),
+``report.md`` and ``plots/``.
 
 Delay by gradient: with the paper's unfiltered PID derivative (``tau_d = 0``) the tracking loss
 has a local minimum at every whole step ``dt`` of delay (experiments/delay_zigzag.py), so a
@@ -122,6 +123,26 @@ def _losses(spec, model, fit_prep, settings, objective=OBJECTIVE):
     return ev.loss_fn_batch(spec), ev.loss_fn_single(spec)
 
 
+def _least_squares(spec, model, fit_prep, prepared, search_cfg, cfg: FitConfig):
+    """The fit as a :class:`tuning.least_squares.Problem` (method ``lm``): the pooled tracking
+    residuals of the fitted trials, one compiled shape (``starts x 2 dim`` sets per call), the
+    secant steps of :func:`tuning.uncertainty.secant_steps` at the start."""
+    from tuning.least_squares import Groups, LMOptions, Problem
+    from tuning.uncertainty import residual_fn, secant_steps
+
+    terms = dict(cfg.objective.terms)
+    if set(terms) != {"tracking_rms"}:
+        raise InputError(f"fit: method lm fits a least-squares objective, tracking_rms alone; "
+                         f"got {', '.join(f'{k}={v:g}' for k, v in terms.items())} (use cmaes "
+                         "or gradient for other terms)")
+    pad_to = max(pt.scenario.steps for pt in prepared)
+    batch = make_batch(model, [pt.scenario for pt in fit_prep], cfg.settings, pad_to=pad_to)
+    fn = residual_fn(spec, batch, fit_prep, chunk_size=search_cfg.starts * 2 * spec.dim)
+    h = secant_steps(spec, spec.init_z(), model.dt)
+    return Problem(fn, Groups.from_sizes([pt.n_residuals for pt in fit_prep]),
+                   LMOptions(h=h), float(terms["tracking_rms"]))
+
+
 class _Fitted(NamedTuple):
     """A finished search and the rollouts at its result, for the uncertainty."""
 
@@ -140,7 +161,7 @@ def _uncertainty(spec, fitted: _Fitted, method: str, cfg: FitConfig, model, prog
     nan = np.full(spec.dim, np.nan)
     if not cfg.uncertainty:
         return values, nan, nan, {"kind": None}
-    if method == "gradient":
+    if method in ("gradient", "lm"):
         if progress:
             print(f"uncertainty: {2 * spec.dim} rollouts of {len(fit_prep)} trial(s) for the "
                   "residual Jacobian (--no-uncertainty skips it)...", file=sys.stderr, flush=True)
@@ -201,8 +222,9 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
     module docstring); ``search_cfg`` says how, ``config`` what, ``run`` where."""
     t_start = time.perf_counter()
     timings: dict[str, float] = {}
-    if search_cfg.method not in ("gradient", "cmaes"):
-        raise InputError(f"fit: unknown method {search_cfg.method!r}; use gradient or cmaes")
+    if search_cfg.method not in ("gradient", "cmaes", "lm"):
+        raise InputError(f"fit: unknown method {search_cfg.method!r}; use gradient, cmaes "
+                         "or lm")
     if spec.dim == 0:
         raise InputError("fit: the spec has no free parameters")
     trials = _trials(trials)
@@ -217,10 +239,15 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
                          "tracking_peak or tracking_iso) and the whole recording as its "
                          "window (t_from=None)")
     loss_batch, loss_single = _losses(spec, model, fit_prep, config.settings, config.objective)
+    problem = None
+    if search_cfg.is_lm:
+        problem = _least_squares(spec, model, fit_prep, list(prepared.values()), search_cfg,
+                                 config)
     timings["prepare_s"] = time.perf_counter() - t_start
 
     sub = RunConfig(None if rd is None else rd.subdir(SEARCH_DIR), run.resume, run.progress)
-    found = search(spec, search_cfg, sub, loss_batch=loss_batch, loss_single=loss_single)
+    found = search(spec, search_cfg, sub, loss_batch=loss_batch, loss_single=loss_single,
+                   problem=problem)
     timings["search_s"] = found.elapsed_s
     params = spec.to_params(jnp.asarray(found.best_z))
 

@@ -1,6 +1,7 @@
-"""One search over a spec's ``z``, by CMA-ES (or another evosax method) or by gradient descent,
-for both ``tune`` and ``fit``: the method's settings in one :class:`SearchConfig`, where the run
-goes in a :class:`~tuning.driver.RunConfig`, the outcome in a :class:`SearchOutcome`."""
+"""One search over a spec's ``z``, by CMA-ES (or another evosax method), by gradient descent or
+(least-squares fits) by Levenberg-Marquardt, for both ``tune`` and ``fit``: the method's settings in
+one :class:`SearchConfig`, where the run goes in a :class:`~tuning.driver.RunConfig`, the outcome in
+a :class:`SearchOutcome`."""
 
 from __future__ import annotations
 
@@ -16,17 +17,20 @@ from tuning.driver import RunConfig
 from tuning.spec import ParamSpec
 
 GRADIENT = "gradient"
+LM = "lm"
 
 
 @dataclasses.dataclass(frozen=True)
 class SearchConfig:
-    """How to search. ``method``: ``cmaes`` (or any evosax name) or ``gradient``.
+    """How to search. ``method``: ``cmaes`` (or any evosax name), ``gradient`` or ``lm``.
 
     Population methods: ``popsize`` (first restart; doubled at each IPOP restart),
     ``generations`` (total, a resume may raise it), ``sigma0`` (initial step in z), ``restarts``
     (IPOP restarts). Gradient: ``steps`` (a resume may raise it), ``lr`` (Adam, z units per
     step) times ``lr_decay`` after every step, ``clip`` (global-norm clip; None: off), ``starts``
-    (the spec's inits plus ``starts - 1`` draws of ``spec.sample_z``). ``seed``: every draw.
+    (the spec's inits plus ``starts - 1`` draws of ``spec.sample_z``). Levenberg-Marquardt
+    (:mod:`tuning.least_squares`): ``steps`` (iterations at most; it stops when converged) and
+    ``starts`` as for gradient. ``seed``: every draw.
     """
 
     method: str = "cmaes"
@@ -56,8 +60,14 @@ class SearchConfig:
     def is_gradient(self) -> bool:
         return self.method == GRADIENT
 
+    @property
+    def is_lm(self) -> bool:
+        return self.method == LM
+
     def record(self) -> dict[str, Any]:
         """The settings that matter for this method (for manifests and results)."""
+        if self.is_lm:
+            return {"steps": int(self.steps), "starts": int(self.starts)}
         if self.is_gradient:
             return {"steps": int(self.steps), "lr": float(self.lr),
                     "lr_decay": float(self.lr_decay), "clip": self.clip,
@@ -74,26 +84,42 @@ class SearchOutcome(NamedTuple):
     population: Any  # population.SearchResult of a population search, else None
 
 
+def _starts(spec: ParamSpec, config: SearchConfig) -> np.ndarray:
+    """(starts, dim): ``spec.init_z()`` and ``starts - 1`` draws of ``spec.sample_z``."""
+    z0 = np.asarray(spec.init_z())
+    z0s = z0[None]
+    if config.starts > 1:
+        extra = spec.sample_z(jax.random.PRNGKey(config.seed), config.starts - 1)
+        z0s = np.concatenate([z0s, np.asarray(extra, z0.dtype)])
+    return z0s
+
+
 def search(spec: ParamSpec, config: SearchConfig, run: RunConfig = RunConfig(), *,
            loss_batch: Callable | None = None, loss_single: Callable | None = None,
-           final_eval: bool = False) -> SearchOutcome:
+           problem: Any = None, final_eval: bool = False) -> SearchOutcome:
     """Minimise over ``spec``'s ``z`` from ``spec.init_z()``: a population method on
-    ``loss_batch`` (``(N, dim) -> (N,)``) or gradient descent on ``loss_single``
-    (differentiable ``(dim,) -> ()``), checkpointed in ``run.run_dir``."""
-    z0 = np.asarray(spec.init_z())
+    ``loss_batch`` (``(N, dim) -> (N,)``), gradient descent on ``loss_single``
+    (differentiable ``(dim,) -> ()``) or Levenberg-Marquardt on ``problem``
+    (:class:`tuning.least_squares.Problem`), checkpointed in ``run.run_dir``."""
+    if config.is_lm:
+        from tuning.least_squares import lm_fit
+
+        if problem is None:
+            raise InputError("search: method lm needs a least-squares problem (a fit whose "
+                             "objective is tracking_rms alone)")
+        res = lm_fit(problem.residuals, problem.groups, _starts(spec, config), problem.options,
+                     steps=config.steps, run=run)
+        return SearchOutcome(res.best_z, problem.scale * res.best_loss, res.history,
+                             res.elapsed_s, None)
     if config.is_gradient:
         from tuning.gradient import GradientOptions, gradient_fit
 
-        z0s = z0[None]
-        if config.starts > 1:
-            extra = spec.sample_z(jax.random.PRNGKey(config.seed), config.starts - 1)
-            z0s = np.concatenate([z0s, np.asarray(extra, z0.dtype)])
         opt = "adam"
         if config.lr_decay != 1.0:
             import optax
 
             opt = optax.adam(optax.exponential_decay(config.lr, 1, config.lr_decay))
-        res = gradient_fit(loss_single, z0s,
+        res = gradient_fit(loss_single, _starts(spec, config),
                            GradientOptions(lr=config.lr, optimizer=opt, clip=config.clip),
                            steps=config.steps, seed=config.seed, run=run,
                            final_eval=final_eval)
@@ -102,8 +128,9 @@ def search(spec: ParamSpec, config: SearchConfig, run: RunConfig = RunConfig(), 
     from tuning.population import SearchOptions, population_search
 
     res = population_search(
-        loss_batch, z0, SearchOptions(method=config.method, popsize=config.popsize,
-                                      sigma0=config.sigma0, restarts=config.restarts),
+        loss_batch, np.asarray(spec.init_z()),
+        SearchOptions(method=config.method, popsize=config.popsize,
+                      sigma0=config.sigma0, restarts=config.restarts),
         generations=config.generations, seed=config.seed, run=run)
     return SearchOutcome(np.asarray(res.best_z), float(res.best_loss), res.history,
                          res.elapsed_s, res)

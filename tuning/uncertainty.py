@@ -52,25 +52,53 @@ def delta_method(spec: ParamSpec, z, cov_z) -> tuple[np.ndarray, np.ndarray, np.
     return v, cov, std
 
 
+def residual_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[PreparedTrial], *,
+                chunk_size: int | None = None, progress: bool = False):
+    """``zs (K, dim) -> (K, N)``: the pooled tracking residuals of ``prepared`` at each ``z``
+    (one batched call; ``batch`` holds the trials' scenarios, in that order); a row is NaN
+    where any of its rollouts failed (diverged, non-finite). ``chunk_size``: parameter sets
+    per compiled call (fixed: one compile for any K)."""
+    dtype = jnp.zeros(()).dtype
+
+    def fn(zs):
+        zs = jnp.asarray(np.asarray(zs, np.float64).astype(dtype))
+        res = batch.run(jax.vmap(spec.to_params)(zs), chunk_size=chunk_size, progress=progress)
+        heads = np.asarray(res.values.head)
+        rows = []
+        for i in range(heads.shape[0]):
+            outs = [SimpleNamespace(head=heads[i, m, : batch.infos[m].n_rec])
+                    for m in range(len(prepared))]
+            r = residuals(prepared, outs)
+            rows.append(r if np.all(res.status[i] == 0) else np.full_like(r, np.nan))
+        return np.asarray(rows, np.float64)
+
+    return fn
+
+
+def secant_steps(spec: ParamSpec, z, dt: float, h: float = 1e-2) -> np.ndarray:
+    """Secant steps in z (dim,): ``h``, and for ``delay`` at least one time step ``dt`` in
+    seconds (:func:`curvature` says why)."""
+    dvdz = np.diag(np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(
+        jnp.asarray(np.asarray(z, np.float64), jnp.zeros(()).dtype)), np.float64))
+    out = np.full(spec.dim, float(h))
+    for j, name in enumerate(spec.names):
+        if name == "delay" and dvdz[j] > 0:
+            out[j] = max(out[j], dt / dvdz[j])
+    return out
+
+
 def residual_jacobian(spec: ParamSpec, z, h, batch: Batch, prepared: Sequence[PreparedTrial],
                       progress: bool = False) -> np.ndarray:
     """``d residuals / d z`` (N, dim) of the pooled tracking residuals of ``prepared`` at ``z``
     by central secants of the rollouts, ``+-h[j]`` in coordinate ``j``: the 2 dim perturbed
     parameter sets run as one batch (``batch`` holds the trials' scenarios, in that order)."""
     z = np.asarray(z, np.float64)
-    dtype = jnp.zeros(()).dtype
-    steps = np.diag(np.asarray(h, np.float64))
-    zs = np.concatenate([z + steps, z - steps]).astype(dtype)
-    res = batch.run(jax.vmap(spec.to_params)(jnp.asarray(zs)), progress=progress)
-    heads = np.asarray(res.values.head)
-
-    def pooled(i):
-        outs = [SimpleNamespace(head=heads[i, m, : batch.infos[m].n_rec])
-                for m in range(len(prepared))]
-        return residuals(prepared, outs)
-
+    h = np.asarray(h, np.float64)
+    steps = np.diag(h)
+    rp = residual_fn(spec, batch, prepared, progress=progress)(
+        np.concatenate([z + steps, z - steps]))
     d = spec.dim
-    return np.stack([(pooled(j) - pooled(d + j)) / (2 * h[j]) for j in range(d)], 1)
+    return (rp[:d] - rp[d:]).T / (2 * h)
 
 
 def curvature(spec: ParamSpec, z, r0, batch: Batch, prepared: Sequence[PreparedTrial],
@@ -86,14 +114,8 @@ def curvature(spec: ParamSpec, z, r0, batch: Batch, prepared: Sequence[PreparedT
     from tuning.gradient import curvature_uncertainty
 
     z = np.asarray(z, np.float64)
-    dtype = jnp.zeros(()).dtype
-    dvdz = np.diag(np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(
-        jnp.asarray(z, dtype)), np.float64))
-    h = np.full(spec.dim, 1e-2)
-    for j, name in enumerate(spec.names):
-        if name == "delay" and dvdz[j] > 0:
-            h[j] = max(h[j], batch.model.dt / dvdz[j])
-    J = residual_jacobian(spec, z, h, batch, prepared, progress)
+    J = residual_jacobian(spec, z, secant_steps(spec, z, batch.model.dt), batch, prepared,
+                          progress)
     N = r0.size
     H = jnp.asarray(2.0 / N * J.T @ J)
     m0 = float(np.mean(r0**2))

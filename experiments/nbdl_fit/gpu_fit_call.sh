@@ -17,6 +17,10 @@
 #               sled onset; the relative angles do not see a head that starts pre-flexed, which
 #               the variants above used: experiments/README.md, *The fit on a GPU*)
 #   lead2_onset_r100  lead2_onset with activation_ripple=100
+#   stiff_lead2_onset, stiff_peak_lead2_onset  lead2_onset, peak_lead2_onset with
+#               spec_nbdl_stiff.json (the passive flexion stiffening free to x 4)
+# TUNE_PAPER=1 runs `run.sh tune-paper` (TPOP x TGENS, default 32 x 30) on each variant's fit
+# after it, in the same share of the budget (the fit gets FIT_SHARE %, default 35).
 # The NBDL 15 g runs are not read: run.sh reads experiments/data/nbdl (8 g and 12 g only).
 set -u
 out=${1:?usage: gpu_fit_call.sh OUT_DIR}
@@ -33,7 +37,11 @@ n=${#variants[@]}
 for i in "${!variants[@]}"; do
   v=${variants[$i]}
   share=$(( $(left) / (n - i) ))
+  spec=$here/spec_nbdl.json
   case $v in
+    stiff_*) spec=$here/spec_nbdl_stiff.json ;;
+  esac
+  case ${v#stiff_} in
     base) obj=tracking_rms=1,activation_ripple=30 lead=0.5 ;;
     peak) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=0.5 ;;
     peak_lead2) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=2 ;;
@@ -43,11 +51,20 @@ for i in "${!variants[@]}"; do
     peak_lead2_onset) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30,onset_tilt=1 lead=2 ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;
   esac
-  echo "== $v: FIT_OBJ=$obj FIT_LEAD_IN=$lead POP=$POP GENS=$GENS (limit $share s)"
-  FIT_OBJ=$obj FIT_LEAD_IN=$lead LIMIT_fit_cmaes=$share bash "$here/run.sh" "$out/$v" fit-cmaes
+  fit_share=$share
+  [ "${TUNE_PAPER:-0}" = 1 ] && fit_share=$(( share * ${FIT_SHARE:-35} / 100 ))
+  echo "== $v: FIT_SPEC=$spec FIT_OBJ=$obj FIT_LEAD_IN=$lead POP=$POP GENS=$GENS (limit $fit_share s)"
+  FIT_SPEC=$spec FIT_OBJ=$obj FIT_LEAD_IN=$lead LIMIT_fit_cmaes=$fit_share \
+    bash "$here/run.sh" "$out/$v" fit-cmaes
   tail -n 3 "$out/$v/fit-cmaes.log"
+  if [ "${TUNE_PAPER:-0}" = 1 ] && [ -f "$out/$v/fit_cmaes/result.json" ]; then
+    tl=$(( $(left) / (n - i) ))
+    echo "== $v: tune-paper TPOP=${TPOP:-32} TGENS=${TGENS:-30} (limit $tl s)"
+    TPOP=${TPOP:-32} TGENS=${TGENS:-30} LIMIT_tune_paper=$tl bash "$here/run.sh" "$out/$v" tune-paper
+    tail -n 5 "$out/$v/tune-paper.log"
+  fi
 done
 find "$out" -name '*.png' -delete
-rm -rf "$out"/*/jax_cache "$out"/*/fit_cmaes/search/ckpt_*
+rm -rf "$out"/*/jax_cache; find "$out" -name "ckpt_*" -delete
 tar -czf /tmp/nbdl_fits.tar.gz -C "$out" . && mv /tmp/nbdl_fits.tar.gz "$out/"
 echo "== done after $((SECONDS - t0)) s"
