@@ -5,15 +5,16 @@
 
 Synthetic trials are made by the simulator with known parameters (``tuning.fit.synthesize_trial``)
 plus Gaussian noise, then fitted by each method (``cmaes``; ``gradient``: Adam through the rollouts;
-``lm``: Levenberg-Marquardt on the secant Jacobian, tuning.least_squares) from a start away from the
-truth (every free value scaled by 1.3 or 0.7, alternately); the table compares fitted with true
-values, with the uncertainty each method reports, and gives the tracking RMS (fit and held-out
-trial), the ISO/TS 18571 rating and the time. Three fit trials load three loops: a 1 g forward sled
-step (the head extends: flexors), a 0.4 g braking plateau (the head flexes: extensors) and a 0.4 g
-left circle (the head rolls right: left rollers); a 0.7 g forward step is held out. Free: the nine
-PID gains of the paper's three loops, the neural delay and the activation / deactivation time
-constants (12 parameters). The information matrix (Gauss-Newton, at the truth) is printed too: its
-standard errors say which parameters the data can pin down at all.
+``lm``: Levenberg-Marquardt on the secant Jacobian, tuning.least_squares; ``lm_forward``: the same
+on the Jacobian by ``jax.jacfwd`` through the rollouts) from a start away from the truth (every free
+value scaled by 1.3 or 0.7, alternately); the table compares fitted with true values, with the
+uncertainty each method reports, and gives the tracking RMS (fit and held-out trial), the ISO/TS
+18571 rating and the time. Three fit trials load three loops: a 1 g forward sled step (the head
+extends: flexors), a 0.4 g braking plateau (the head flexes: extensors) and a 0.4 g left circle (the
+head rolls right: left rollers); a 0.7 g forward step is held out. Free: the nine PID gains of the
+paper's three loops, the neural delay and the activation / deactivation time constants (12
+parameters). The information matrix (Gauss-Newton, at the truth) is printed too: its standard errors
+say which parameters the data can pin down at all.
 
 Cases (``--case``):
 
@@ -23,6 +24,11 @@ Cases (``--case``):
   the GPU timing case of a single-trial fit (wall time with compile).
 * ``quick``: a CPU-sized smoke run (0.6 s sled, flexor kp, ki and delay, few iterations);
   ``--quick`` is short for it.
+* ``smooth``: tests/test_fit.py's identifiability trial (a 0.6 g sled step of 0.5 s after a 0.3 s
+  lead-in; free flexor kp, ki and delay), with its truth: the flexor PID at kp 5, ki 14, kd
+  0.16, whose loss is smooth, unlike ``one``'s and ``quick``'s at the calibrated gains (their
+  delay landscape has a local minimum every millisecond or so, which no local method leaves);
+  run it with ``--tau-d 0.005``, as the test does.
 
 Writes ``identifiability_<case>.md`` and ``identifiability_<case>.json`` into ``--out`` (and the
 fits' run folders under ``--out/identifiability_runs_<case>``). Not run in CI.
@@ -44,13 +50,16 @@ if TYPE_CHECKING:
     import numpy as np
 
 HERE = Path(__file__).resolve().parent
-CASES = ("full", "one", "quick")
+CASES = ("full", "one", "quick", "smooth")
 # default budgets per case (each overridable on the command line)
 SIZES = {
     "full": dict(steps=300, lr=0.05, lr_decay=0.99, popsize=48, generations=120),
     "one": dict(steps=150, lr=0.05, lr_decay=0.98, popsize=24, generations=50),
     "quick": dict(steps=25, lr=0.1, lr_decay=0.9, popsize=6, generations=22),
+    "smooth": dict(steps=30, lr=0.1, lr_decay=0.9, popsize=12, generations=30),
 }
+# the smooth case's flexor loop (tests/test_fit.py's truth): gains whose loss is smooth
+SMOOTH_FLEXOR = {"kp": 5.0, "ki": 14.0, "kd": 0.16}
 try:
     import tuning  # noqa: F401
 except ImportError:  # not installed: run from a checkout
@@ -92,16 +101,19 @@ def _parse(argv):
     return a
 
 
-def truth_params(tau_d: float = 0.0):
+def truth_params(tau_d: float = 0.0, case: str = "full"):
     from mjx_rider import params as rp
 
+    if case == "smooth":
+        return rp.from_dict({"flexor": SMOOTH_FLEXOR}, rp.default_params(
+            delay=0.03, tau_act=0.01, tau_deact=0.04, tau_d=tau_d))
     return rp.default_params(delay=0.03, tau_act=0.01, tau_deact=0.04, tau_d=tau_d)
 
 
 def free_entries(case: str):
     from tuning.spec import KD_BOUNDS, KI_BOUNDS, KP_BOUNDS, Free
 
-    if case == "quick":
+    if case in ("quick", "smooth"):
         return (Free("flexor.kp", *KP_BOUNDS, log=True), Free("flexor.ki", *KI_BOUNDS),
                 Free("delay", 0.0, 0.12))
     if case == "one":
@@ -126,6 +138,9 @@ def scenarios(dt: float, case: str):
     if case == "one":
         return [("sled_1g", sc.sled(dt, lead_in=lead, accel_g=1.0, t_acc=1.0, t_cruise=0,
                                    t_brake=0), ("pitch",), "fit")]
+    if case == "smooth":
+        return [("sled_0.6g", sc.sled(dt, lead_in=0.3, accel_g=0.6, t_acc=0.5, t_cruise=0,
+                                     t_brake=0), ("pitch",), "fit")]
     return [
         ("sled_1g", sc.sled(dt, lead_in=lead, accel_g=1.0, t_acc=1.0, t_cruise=0, t_brake=0),
          ("pitch",), "fit"),
@@ -223,7 +238,7 @@ def setup(a: argparse.Namespace) -> Study:
     (runs / "trials").mkdir(parents=True, exist_ok=True)
     model = M.load("rider")
     settings = rollout.Settings(record_every=a.record_every)
-    truth = truth_params(a.tau_d)
+    truth = truth_params(a.tau_d, a.case)
     base_spec = ParamSpec(free_entries(a.case), base=truth)
     true, start = start_values(base_spec, truth)
     spec = ParamSpec(tuple(Free(e.name, e.lo, e.hi, float(x), e.spread, e.log)
@@ -335,6 +350,7 @@ def report_text(st: Study, data: Data, results: dict) -> str:
         "included (fresh process; cold unless the compilation cache held them); 'search': its "
         "optimiser loop.", "",
         f"Truth: `default_params(delay=0.03, tau_act=0.01, tau_deact=0.04, tau_d={a.tau_d:g})`"
+        + (f", flexor {SMOOTH_FLEXOR}" if a.case == "smooth" else "") +
         "; start: each free "
         "value x1.3 / x0.7 alternately (clipped into the bounds). 'info. std': standard error "
         "from the Gauss-Newton information matrix at the truth (what the data can resolve); "
@@ -379,16 +395,19 @@ def fit_all(st: Study, data: Data, methods: list) -> str:
     a = st.args
     results = {}
     for method in methods:
+        base = "lm" if method == "lm_forward" else method
+        lm = base == "lm"
         run = st.runs / method
         if run.exists() and not a.resume:
             shutil.rmtree(run)
         t0 = time.perf_counter()
         rep = fit(
             st.model, data.trials, st.spec,
-            SearchConfig(method, seed=a.seed, steps=a.lm_steps if method == "lm" else a.steps,
+            SearchConfig(base, seed=a.seed, steps=a.lm_steps if lm else a.steps,
                          lr=a.lr, lr_decay=a.lr_decay, popsize=a.popsize,
                          generations=a.generations, sigma0=0.3,
-                         starts=a.lm_starts if method == "lm" else a.starts),
+                         starts=a.lm_starts if lm else a.starts,
+                         jacobian="forward" if method == "lm_forward" else "secant"),
             FitConfig(holdout=tuple(data.holdout), settings=st.settings, lead_in=data.lead_in),
             RunConfig(run, a.resume),
         )

@@ -316,19 +316,44 @@ def test_identifiability_lm(model, synthetic, tmp_path):
 def test_lm_loss_is_the_fits_objective(model, tiny):
     """The least-squares path's loss (host residuals of batched rollouts) equals the
     evaluator's smooth tracking_rms, which CMA-ES and gradient minimise."""
-    from tuning.fit import _least_squares, _losses
+    from tuning.fit import _jacobian_batch, _least_squares, _losses
     from tuning.least_squares import losses
 
     truth, trial, settings = tiny
     spec = _spec(truth)
     pt = prepare.prepare_trial(model, trial, settings, 0.1)
     problem = _least_squares(spec, model, [pt], [pt], SearchConfig("lm"),
-                             FitConfig(settings=settings, lead_in=0.1))
+                             FitConfig(settings=settings, lead_in=0.1),
+                             _jacobian_batch(model, [pt], [pt], settings))
     zs = np.stack([spec.init_z(), spec.init_z() + 0.3])
     ours = losses(problem.residuals(zs), problem.groups)
     loss_batch, _ = _losses(spec, model, [pt], settings)
     np.testing.assert_allclose(ours, np.asarray(loss_batch(zs)), rtol=1e-9)
     assert ours[0] != ours[1]
+
+
+def test_forward_mode_jacobian_matches_float64_central_differences(model, tiny):
+    """jax.jacfwd through the rollouts (lm --jacobian forward) against central differences of
+    the residuals (float64, h = 1e-5 in z: inside one step of the delay line's linear
+    interpolation, where the exact derivative and the secant agree)."""
+    import jax.numpy as jnp
+
+    truth, trial, settings = tiny
+    assert jnp.zeros(()).dtype == jnp.float64
+    spec = _spec(truth)
+    pt = prepare.prepare_trial(model, trial, settings, 0.1)
+    batch = make_batch(model, [pt.scenario], settings)
+    # the start's delay, 40 ms, is a whole step: a kink of the delay line's interpolation,
+    # where the tangent takes one side's slope and the secant their mean; 0.2 ms off it
+    z = np.asarray(spec.init_z(), np.float64) + np.array([0.0, 0.0, 0.01])
+    assert abs(float(spec.values(spec.to_params(z))[2]) * 1e3 % 1 - 0.5) < 0.4
+    r, J = uncertainty.residual_jacobian_fn(spec, batch, [pt])(z[None])
+    np.testing.assert_allclose(r[0], uncertainty.residual_fn(spec, batch, [pt])(z[None])[0],
+                               rtol=1e-10, atol=1e-10)
+    J_fd = uncertainty.residual_jacobian(spec, z, np.full(spec.dim, 1e-5), batch, [pt])
+    scale = np.max(np.abs(J_fd), axis=0)
+    assert np.all(scale > 0)
+    np.testing.assert_allclose(J[0] / scale, J_fd / scale, atol=2e-4)
 
 
 def test_lm_refuses_an_objective_that_is_not_least_squares(model, tiny, tmp_path):

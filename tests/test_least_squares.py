@@ -153,3 +153,27 @@ def test_killed_run_resumes_bit_identically(tmp_path, monkeypatch):
     assert again.best_loss == full.best_loss and again.rollouts == full.rollouts
     assert json.dumps(again.history) == json.dumps(full.history)
     assert (tmp_path / "run" / "history.csv").read_text().count("\n") == 9  # header + 8 rows
+
+
+def test_a_given_jacobian_replaces_the_secants():
+    """An exact Jacobian function (what --jacobian forward gives from jax.jacfwd): the same
+    answer as numpy's least squares, one Jacobian call per start instead of 2 dim secants."""
+    rng = np.random.default_rng(4)
+    A, b = rng.normal(size=(50, 3)), rng.normal(size=50)
+    calls = []
+
+    def res_fn(zs):
+        calls.append(np.atleast_2d(zs).shape[0])
+        return np.atleast_2d(zs) @ A.T - b
+
+    def jac(zs):
+        zs = np.atleast_2d(zs)
+        return zs @ A.T - b, np.broadcast_to(A, (zs.shape[0], *A.shape))
+
+    out = ls.lm_fit(res_fn, ls.Groups.from_sizes([50]), np.zeros((2, 3)),
+                    ls.LMOptions(tol=1e-12), steps=30, run=RunConfig(progress=False),
+                    jacobian=jac)
+    np.testing.assert_allclose(out.z, np.tile(np.linalg.lstsq(A, b, rcond=None)[0], (2, 1)),
+                               atol=1e-8)
+    # residual calls: the start, then only the 2 x 6 damping candidates per iteration
+    assert calls[0] == 2 and set(calls[1:]) == {2 * 6}

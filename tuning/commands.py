@@ -240,6 +240,10 @@ def add_subcommands(sub) -> None:
     f.add_argument("--method", choices=("gradient", "cmaes", "lm"), default="gradient",
                    help="search method (lm: Levenberg-Marquardt on the tracking residuals and "
                         "their secant Jacobian; needs --objective tracking_rms alone)")
+    f.add_argument("--jacobian", choices=("secant", "forward"), default="secant",
+                   help="lm: the residuals' Jacobian by central secants of batched rollouts, or "
+                        "by forward-mode autodiff through them (jax.jacfwd; exact, so it sees "
+                        "the delay's 1-step zigzag: give the PID a derivative filter, tau_d)")
     f.add_argument("--holdout", nargs="*", default=[], metavar="NAME",
                    help="trial names (file names without .csv) kept out of the fit, reported")
     f.add_argument("--spec", default="fit", metavar="fit|pid|model|FILE.json",
@@ -275,7 +279,7 @@ def _search_config(a, method: str) -> SearchConfig:
     return SearchConfig(method=method, seed=a.seed, popsize=a.popsize,
                         generations=a.generations, sigma0=a.sigma0, restarts=a.restarts,
                         steps=a.steps, lr=a.lr, lr_decay=a.lr_decay, clip=a.clip or None,
-                        starts=1 + a.restarts)
+                        starts=1 + a.restarts, jacobian=getattr(a, "jacobian", "secant"))
 
 
 def _scenarios(a, dt):

@@ -123,24 +123,38 @@ def _losses(spec, model, fit_prep, settings, objective=OBJECTIVE):
     return ev.loss_fn_batch(spec), ev.loss_fn_single(spec)
 
 
-def _least_squares(spec, model, fit_prep, prepared, search_cfg, cfg: FitConfig):
+def _jacobian_batch(model, fit_prep, prepared, settings):
+    """The batch of the fitted trials that the residual Jacobians run on (LM's iterations and
+    the curvature uncertainty: one object, so they share its compiled programs), padded to the
+    longest trial."""
+    pad_to = max(pt.scenario.steps for pt in prepared)
+    return make_batch(model, [pt.scenario for pt in fit_prep], settings, pad_to=pad_to)
+
+
+def _lm_chunk(search_cfg, spec) -> int:
+    """Parameter sets per LM call: every start's 2 dim secants (and as many candidates)."""
+    return search_cfg.starts * 2 * spec.dim
+
+
+def _least_squares(spec, model, fit_prep, prepared, search_cfg, cfg: FitConfig, batch):
     """The fit as a :class:`tuning.least_squares.Problem` (method ``lm``): the pooled tracking
     residuals of the fitted trials, one compiled shape (``starts x 2 dim`` sets per call), the
-    secant steps of :func:`tuning.uncertainty.secant_steps` at the start."""
+    secant steps of :func:`tuning.uncertainty.secant_steps` at the start, or (``jacobian
+    forward``) the Jacobian by ``jax.jacfwd`` through the rollouts."""
     from tuning.least_squares import Groups, LMOptions, Problem
-    from tuning.uncertainty import residual_fn, secant_steps
+    from tuning.uncertainty import residual_fn, residual_jacobian_fn, secant_steps
 
     terms = dict(cfg.objective.terms)
     if set(terms) != {"tracking_rms"}:
         raise InputError(f"fit: method lm fits a least-squares objective, tracking_rms alone; "
                          f"got {', '.join(f'{k}={v:g}' for k, v in terms.items())} (use cmaes "
                          "or gradient for other terms)")
-    pad_to = max(pt.scenario.steps for pt in prepared)
-    batch = make_batch(model, [pt.scenario for pt in fit_prep], cfg.settings, pad_to=pad_to)
-    fn = residual_fn(spec, batch, fit_prep, chunk_size=search_cfg.starts * 2 * spec.dim)
+    fn = residual_fn(spec, batch, fit_prep, chunk_size=_lm_chunk(search_cfg, spec))
     h = secant_steps(spec, spec.init_z(), model.dt)
+    jac = (residual_jacobian_fn(spec, batch, fit_prep) if search_cfg.jacobian == "forward"
+           else None)
     return Problem(fn, Groups.from_sizes([pt.n_residuals for pt in fit_prep]),
-                   LMOptions(h=h), float(terms["tracking_rms"]))
+                   LMOptions(h=h), float(terms["tracking_rms"]), jac)
 
 
 class _Fitted(NamedTuple):
@@ -153,7 +167,8 @@ class _Fitted(NamedTuple):
     outs: dict  # trial name -> Outputs at the fitted parameters
 
 
-def _uncertainty(spec, fitted: _Fitted, method: str, cfg: FitConfig, model, progress):
+def _uncertainty(spec, fitted: _Fitted, search_cfg, cfg: FitConfig, model, progress,
+                 batch=None):
     """``(values, std, z_std, record)`` of the fitted free parameters (tuning.uncertainty)."""
     best_z, params, prepared = fitted.found.best_z, fitted.params, fitted.order
     fit_prep, outs, pop = fitted.fit_prep, fitted.outs, fitted.found.population
@@ -161,14 +176,17 @@ def _uncertainty(spec, fitted: _Fitted, method: str, cfg: FitConfig, model, prog
     nan = np.full(spec.dim, np.nan)
     if not cfg.uncertainty:
         return values, nan, nan, {"kind": None}
-    if method in ("gradient", "lm"):
+    if search_cfg.method in ("gradient", "lm"):
         if progress:
             print(f"uncertainty: {2 * spec.dim} rollouts of {len(fit_prep)} trial(s) for the "
                   "residual Jacobian (--no-uncertainty skips it)...", file=sys.stderr, flush=True)
         r0 = residuals(fit_prep, [outs[pt.name] for pt in fit_prep])
-        pad_to = max(pt.scenario.steps for pt in prepared)
-        batch = make_batch(model, [pt.scenario for pt in fit_prep], cfg.settings, pad_to=pad_to)
-        cu = curvature(spec, best_z, r0, batch, fit_prep, progress)
+        chunk = None
+        if batch is None:
+            batch = _jacobian_batch(model, fit_prep, prepared, cfg.settings)
+        else:  # LM's batch: its compiled shape
+            chunk = _lm_chunk(search_cfg, spec)
+        cu = curvature(spec, best_z, r0, batch, fit_prep, progress, chunk)
         z_std, cov_z = np.asarray(cu.std), np.array(cu.cov)
         flat = ~np.isfinite(z_std)
         cov_z[flat, flat] = np.inf
@@ -239,10 +257,11 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
                          "tracking_peak or tracking_iso) and the whole recording as its "
                          "window (t_from=None)")
     loss_batch, loss_single = _losses(spec, model, fit_prep, config.settings, config.objective)
-    problem = None
+    problem, jbatch = None, None
     if search_cfg.is_lm:
+        jbatch = _jacobian_batch(model, fit_prep, list(prepared.values()), config.settings)
         problem = _least_squares(spec, model, fit_prep, list(prepared.values()), search_cfg,
-                                 config)
+                                 config, jbatch)
     timings["prepare_s"] = time.perf_counter() - t_start
 
     sub = RunConfig(None if rd is None else rd.subdir(SEARCH_DIR), run.resume, run.progress)
@@ -256,8 +275,8 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
     sims = make_batch(model, [pt.scenario for pt in order], config.settings).simulate(params)
     outs = {pt.name: o for pt, (o, _, _) in zip(order, sims, strict=True)}
     fitted = _Fitted(found, params, order, fit_prep, outs)
-    values, std, z_std, unc = _uncertainty(spec, fitted, search_cfg.method, config, model,
-                                           run.progress)
+    values, std, z_std, unc = _uncertainty(spec, fitted, search_cfg, config, model,
+                                           run.progress, jbatch)
     reports = _trial_reports(order, sims, {t.name for t in held}, rd, config.plots)
     timings["report_s"] = time.perf_counter() - t0
     timings["total_s"] = time.perf_counter() - t_start

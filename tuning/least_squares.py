@@ -11,7 +11,8 @@ Each iteration, for every start at once:
 
 1. the Jacobian ``J_m = dr_m/dz`` by central secants, ``+-h_j`` in each coordinate: the ``2 dim``
    perturbed parameter sets of every start in one batched call (secants, not tangents, for the
-   delay's sake: :func:`tuning.uncertainty.curvature`);
+   delay's sake: :func:`tuning.uncertainty.curvature`), or, given a ``jacobian`` function, by
+   forward-mode autodiff through the rollouts;
 2. the weighted Gauss-Newton model ``f(z + d) ~ f(z) + sum_m c_m (||r_m + J_m d||^2 - ||r_m||^2)``
    with ``c_m = 1 / (2 M N_m s_m)``, ``s_m`` trial m's smooth RMS at ``z``: its gradient is
    ``f``'s exactly (IRLS for a mean of RMS; with one trial it is plain least squares);
@@ -138,8 +139,13 @@ def damping_factors(k: int) -> np.ndarray:
 
 
 def levenberg_marquardt(residuals: Callable[[np.ndarray], np.ndarray], groups: Groups,
-                        options: LMOptions = LMOptions()) -> driver.Algorithm:
+                        options: LMOptions = LMOptions(),
+                        jacobian: Callable | None = None) -> driver.Algorithm:
     """The LM iteration as a :class:`~tuning.driver.Algorithm` (module docstring).
+
+    ``jacobian``: ``zs (S, dim) -> (r (S, N), J (S, N, dim))``, e.g. forward-mode autodiff
+    through the rollouts (:func:`tuning.uncertainty.residual_jacobian_fn`), used instead of the
+    secants (one call of S rows, counted as S rollouts).
 
     ``init(z0s: (S, dim)) -> state``; ``step(state) -> (state, row)``: one iteration of every
     start, at most two calls of ``residuals`` with ``S * 2 dim`` rows each; ``done(state)``:
@@ -168,7 +174,16 @@ def levenberg_marquardt(residuals: Callable[[np.ndarray], np.ndarray], groups: G
         small = state["small"].copy()
         rollouts, n_fail = int(state["rollouts"]), 0
         bad_cols = 0
-        if not np.all(fresh.astype(bool) | stopped.astype(bool)):
+        need = ~(fresh.astype(bool) | stopped.astype(bool))
+        if need.any() and jacobian is not None:
+            _, Jn = jacobian(z)
+            rollouts += S
+            for s in np.flatnonzero(need):
+                ok = np.all(np.isfinite(Jn[s]), axis=0)
+                J[s] = np.where(ok, Jn[s], 0.0)
+                bad_cols += int((~ok).sum())
+                fresh[s] = 1
+        elif need.any():
             rp = np.asarray(residuals(secant_points(z, h)), np.float64).reshape(S, 2 * d, n_res)
             rollouts += S * 2 * d
             n_fail += int((~np.all(np.isfinite(rp), axis=2)).sum())
@@ -263,17 +278,20 @@ def _postfix(row) -> dict[str, Any]:
 
 def lm_fit(residuals: Callable[[np.ndarray], np.ndarray], groups: Groups, z0s,
            options: LMOptions = LMOptions(), *, steps: int = 50,
-           run: driver.RunConfig = driver.RunConfig(), checkpoint_every: int = 1) -> LMResult:
+           run: driver.RunConfig = driver.RunConfig(), checkpoint_every: int = 1,
+           jacobian: Callable | None = None) -> LMResult:
     """Minimise the mean RMS of ``residuals`` (module docstring) from every row of ``z0s`` by
     Levenberg-Marquardt, at most ``steps`` iterations (a resume may raise it), checkpointed in
-    ``run.run_dir``."""
+    ``run.run_dir``; ``jacobian`` as in :func:`levenberg_marquardt` (None: secants)."""
     z0s = np.atleast_2d(np.asarray(z0s, np.float64))
     config = {"optimizer_fn": "lm_fit", **options.config(), "n_starts": int(z0s.shape[0]),
               "dim": int(z0s.shape[1]), "n_residuals": int(groups.index.size),
               "group_sizes": [int(x) for x in groups.sizes],
               "z0s_sha256": hashlib.sha256(np.ascontiguousarray(z0s).tobytes()).hexdigest(),
-              "steps": int(steps), "checkpoint_every": int(checkpoint_every)}
-    lp = driver.loop(levenberg_marquardt(residuals, groups, options), z0s, name="lm_fit",
+              "steps": int(steps), "checkpoint_every": int(checkpoint_every),
+              "jacobian": "secant" if jacobian is None else "given"}
+    lp = driver.loop(levenberg_marquardt(residuals, groups, options, jacobian), z0s,
+                     name="lm_fit",
                      config=config, postfix=_postfix)
     res = driver.run(lp, steps, run_dir=run.run_dir, resume=run.resume,
                      checkpoint_every=checkpoint_every, progress=run.progress)
@@ -287,11 +305,12 @@ def lm_fit(residuals: Callable[[np.ndarray], np.ndarray], groups: Groups, z0s,
 
 
 class Problem(NamedTuple):
-    """A least-squares fit for :func:`tuning.search.search`: ``residuals`` and ``groups`` as
-    in :func:`lm_fit`, the ``options``, and ``scale``: the objective's weight (the search
-    reports ``scale * f``)."""
+    """A least-squares fit for :func:`tuning.search.search`: ``residuals``, ``groups`` and
+    ``jacobian`` as in :func:`lm_fit`, the ``options``, and ``scale``: the objective's weight
+    (the search reports ``scale * f``)."""
 
     residuals: Callable[[np.ndarray], np.ndarray]
     groups: Groups
     options: LMOptions = LMOptions()
     scale: float = 1.0
+    jacobian: Callable | None = None

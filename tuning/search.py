@@ -30,7 +30,8 @@ class SearchConfig:
     step) times ``lr_decay`` after every step, ``clip`` (global-norm clip; None: off), ``starts``
     (the spec's inits plus ``starts - 1`` draws of ``spec.sample_z``). Levenberg-Marquardt
     (:mod:`tuning.least_squares`): ``steps`` (iterations at most; it stops when converged) and
-    ``starts`` as for gradient. ``seed``: every draw.
+    ``starts`` as for gradient, ``jacobian``: ``secant`` (central differences of batched
+    rollouts) or ``forward`` (``jax.jacfwd`` through them). ``seed``: every draw.
     """
 
     method: str = "cmaes"
@@ -44,6 +45,7 @@ class SearchConfig:
     lr_decay: float = 1.0
     clip: float | None = 1.0
     starts: int = 1
+    jacobian: str = "secant"
 
     def __post_init__(self):
         checks = {"popsize": 2, "generations": 0, "steps": 0, "starts": 1, "restarts": 0}
@@ -53,6 +55,9 @@ class SearchConfig:
         for k in ("lr", "sigma0"):
             if not getattr(self, k) > 0:
                 raise InputError(f"search: {k} must be > 0, got {getattr(self, k)!r}")
+        if self.jacobian not in ("secant", "forward"):
+            raise InputError(f"search: jacobian must be secant or forward, got "
+                             f"{self.jacobian!r}")
         if not 0 < self.lr_decay <= 1:
             raise InputError(f"search: lr_decay must be in (0, 1], got {self.lr_decay!r}")
 
@@ -67,7 +72,8 @@ class SearchConfig:
     def record(self) -> dict[str, Any]:
         """The settings that matter for this method (for manifests and results)."""
         if self.is_lm:
-            return {"steps": int(self.steps), "starts": int(self.starts)}
+            return {"steps": int(self.steps), "starts": int(self.starts),
+                    **({} if self.jacobian == "secant" else {"jacobian": self.jacobian})}
         if self.is_gradient:
             return {"steps": int(self.steps), "lr": float(self.lr),
                     "lr_decay": float(self.lr_decay), "clip": self.clip,
@@ -108,7 +114,7 @@ def search(spec: ParamSpec, config: SearchConfig, run: RunConfig = RunConfig(), 
             raise InputError("search: method lm needs a least-squares problem (a fit whose "
                              "objective is tracking_rms alone)")
         res = lm_fit(problem.residuals, problem.groups, _starts(spec, config), problem.options,
-                     steps=config.steps, run=run)
+                     steps=config.steps, run=run, jacobian=problem.jacobian)
         return SearchOutcome(res.best_z, problem.scale * res.best_loss, res.history,
                              res.elapsed_s, None)
     if config.is_gradient:

@@ -75,6 +75,50 @@ def residual_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[PreparedTrial]
     return fn
 
 
+def residual_jacobian_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[PreparedTrial]):
+    """``zs (S, dim) -> (r (S, N), J (S, N, dim))``: the pooled tracking residuals of
+    ``prepared`` and their Jacobian in z by forward-mode autodiff through the rollouts
+    (``jax.jacfwd``: ``dim`` tangents carried along each world's scan, the S starts vmapped, one
+    compiled call). Rows of a start whose rollout failed are NaN. Exact derivatives of the
+    simulation, so in the delay they see the 1-step zigzag that :func:`curvature`'s secants
+    step over: use a PID derivative filter (``tau_d``) when the delay is free."""
+    from mjx_rider import rollout
+
+    mx = rollout.put_model(batch.model)
+    dtype = jnp.zeros(()).dtype
+
+    def heads(z):  # (M, n, 2) head pitch, roll; aux: themselves and the statuses
+        res = batch.worlds(mx, spec.to_params(z))
+        h = res.out.head[..., :2]
+        return h, (h, res.status)
+
+    def one(z):
+        jac, (h, status) = jax.jacfwd(heads, has_aux=True)(z)
+        return h, jac, status
+
+    fn = jax.jit(jax.vmap(one))
+
+    def host(zs):
+        zs = jnp.asarray(np.asarray(zs, np.float64).astype(dtype))
+        h, jac, status = (np.asarray(x) for x in fn(zs))
+        rs, Js = [], []
+        for i in range(zs.shape[0]):
+            outs = [SimpleNamespace(head=h[i, m]) for m in range(len(prepared))]
+            r = residuals(prepared, outs)
+            parts = []
+            for m, pt in enumerate(prepared):
+                d = jac[i, m, pt.start: pt.start + len(pt.t)]  # (L, 2, dim)
+                d = d - float(pt.reference.relative) * d[:1]
+                parts.append(d[:, pt.channels].reshape(-1, spec.dim))
+            J = np.concatenate(parts).astype(np.float64)
+            ok = np.all(status[i] == 0)
+            rs.append(r if ok else np.full_like(r, np.nan))
+            Js.append(J if ok else np.full_like(J, np.nan))
+        return np.asarray(rs, np.float64), np.asarray(Js, np.float64)
+
+    return host
+
+
 def secant_steps(spec: ParamSpec, z, dt: float, h: float = 1e-2) -> np.ndarray:
     """Secant steps in z (dim,): ``h``, and for ``delay`` at least one time step ``dt`` in
     seconds (:func:`curvature` says why)."""
@@ -88,21 +132,21 @@ def secant_steps(spec: ParamSpec, z, dt: float, h: float = 1e-2) -> np.ndarray:
 
 
 def residual_jacobian(spec: ParamSpec, z, h, batch: Batch, prepared: Sequence[PreparedTrial],
-                      progress: bool = False) -> np.ndarray:
+                      progress: bool = False, chunk_size: int | None = None) -> np.ndarray:
     """``d residuals / d z`` (N, dim) of the pooled tracking residuals of ``prepared`` at ``z``
     by central secants of the rollouts, ``+-h[j]`` in coordinate ``j``: the 2 dim perturbed
     parameter sets run as one batch (``batch`` holds the trials' scenarios, in that order)."""
     z = np.asarray(z, np.float64)
     h = np.asarray(h, np.float64)
     steps = np.diag(h)
-    rp = residual_fn(spec, batch, prepared, progress=progress)(
+    rp = residual_fn(spec, batch, prepared, chunk_size=chunk_size, progress=progress)(
         np.concatenate([z + steps, z - steps]))
     d = spec.dim
     return (rp[:d] - rp[d:]).T / (2 * h)
 
 
 def curvature(spec: ParamSpec, z, r0, batch: Batch, prepared: Sequence[PreparedTrial],
-              progress: bool = False):
+              progress: bool = False, chunk_size: int | None = None):
     """Gauss-Newton curvature of the pooled mean squared error (module docstring).
 
     ``r0``: the residuals at ``z``. The Jacobian is a central secant, ``+-0.01`` in z, and for
@@ -115,7 +159,7 @@ def curvature(spec: ParamSpec, z, r0, batch: Batch, prepared: Sequence[PreparedT
 
     z = np.asarray(z, np.float64)
     J = residual_jacobian(spec, z, secant_steps(spec, z, batch.model.dt), batch, prepared,
-                          progress)
+                          progress, chunk_size)
     N = r0.size
     H = jnp.asarray(2.0 / N * J.T @ J)
     m0 = float(np.mean(r0**2))
