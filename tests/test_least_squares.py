@@ -177,3 +177,14 @@ def test_a_given_jacobian_replaces_the_secants():
                                atol=1e-8)
     # residual calls: the start, then only the 2 x 6 damping candidates per iteration
     assert calls[0] == 2 and set(calls[1:]) == {2 * 6}
+
+
+def test_search_config_refuses_a_jacobian_option_outside_lm():
+    from mjx_rider.csvio import InputError
+    from tuning.search import SearchConfig
+
+    assert SearchConfig("lm", jacobian="forward").record()["jacobian"] == "forward"
+    with pytest.raises(InputError, match="jacobian=forward is an option of method lm"):
+        SearchConfig("cmaes", jacobian="forward")
+    with pytest.raises(InputError, match="jacobian must be secant or forward"):
+        SearchConfig("lm", jacobian="reverse")

@@ -4,8 +4,9 @@ A tracking fit minimises ``f(z) = (1/M) sum_m sqrt(||r_m(z)||^2 / N_m + eps^2)``
 the M fitted trials of each trial's RMS tracking error (``Objective({"tracking_rms": 1})``,
 smooth form; ``r_m`` the trial's N_m residuals, simulated - measured, deg). It is a sum of
 squares in disguise, and a Gauss-Newton method uses that structure: from the residuals and their
-Jacobian ``J`` alone it models the loss's curvature, so it needs no step size and converges in
-tens of iterations where Adam takes hundreds of steps and CMA-ES thousands of rollouts.
+Jacobian ``J`` alone it models the loss's curvature, so it needs no step size (measured: 6
+iterations for tests/test_fit.py's trial, 8-10 in the identifiability study's one-trial cases;
+experiments/README.md).
 
 Each iteration, for every start at once:
 
@@ -24,9 +25,9 @@ Each iteration, for every start at once:
 
 A start stops when two accepted steps in a row lower ``f`` by less than ``tol`` (relative; one
 such step may be a heavily damped one after a rejection) or when no damping up to ``lam_max``
-lowers it. Failed rollouts (diverged, non-finite) are residuals of
-NaN: such a candidate is never accepted, and a secant whose rollout failed leaves its column of
-``J`` zero (that coordinate does not move in this iteration) and is counted in the history.
+lowers it. Failed rollouts (diverged, non-finite) are residuals of NaN: such a candidate is never
+accepted, and a secant whose rollout failed leaves its column of ``J`` zero (that coordinate
+does not move in this iteration) and is counted in the history.
 
 It is an :class:`~tuning.driver.Algorithm` (pure ``init`` / ``step`` / ``done`` over a host
 state), so :func:`lm_fit` checkpoints and resumes like the other searches. The residual

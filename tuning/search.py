@@ -58,6 +58,9 @@ class SearchConfig:
         if self.jacobian not in ("secant", "forward"):
             raise InputError(f"search: jacobian must be secant or forward, got "
                              f"{self.jacobian!r}")
+        if self.jacobian != "secant" and self.method != LM:
+            raise InputError(f"search: jacobian={self.jacobian} is an option of method lm, "
+                             f"not of {self.method}")
         if not 0 < self.lr_decay <= 1:
             raise InputError(f"search: lr_decay must be in (0, 1], got {self.lr_decay!r}")
 
