@@ -160,10 +160,13 @@ def information_std(model, spec, truth, prepared, settings, noise, pad_to=None):
     import numpy as np
 
     from mjx_rider.batch import make_batch
-    from tuning.uncertainty import residual_jacobian
+    from tuning.uncertainty import residual_jacobian, secant_steps
 
     z = np.asarray(spec.from_params(truth), np.float64)
-    h = np.full(spec.dim, 1e-3 if jnp.zeros(()).dtype == jnp.float64 else 1e-2)
+    # the fits' own secant rule (float32: 0.04 in z, above its rounding noise; the delay at
+    # least one time step). Until 2026-12-23 this was 0.01 in float32 for every coordinate: the
+    # GPU tables of that date read noise (benchmarks/precision_probe.py)
+    h = secant_steps(spec, z, model.dt)
     batch = make_batch(model, [pt.scenario for pt in prepared], settings, pad_to=pad_to)
     Jz = residual_jacobian(spec, z, h, batch, prepared)
     Jv = np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(jnp.asarray(z)))

@@ -119,9 +119,22 @@ def residual_jacobian_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[Prepa
     return host
 
 
-def secant_steps(spec: ParamSpec, z, dt: float, h: float = 1e-2) -> np.ndarray:
-    """Secant steps in z (dim,): ``h``, and for ``delay`` at least one time step ``dt`` in
-    seconds (:func:`curvature` says why)."""
+def default_secant_step() -> float:
+    """The secant step in z: 0.01 in float64, 0.04 in float32.
+
+    Float32 rollouts carry rounding noise that a small step divides by itself
+    (``benchmarks/precision_probe.py``; 2-core CPU, the 0.6 g test trial, head pitch secants
+    against the step-0.04 one). In float32, ki's secant moved 27 % between steps 0.04 and 0.01
+    and 197 % at 0.00125, and kp's 2 % and 12 %. In float64 both stayed within 0.3 % down to
+    0.00125, so the difference is noise, not curvature. At 0.04 the float64 secants of kp and
+    ki are within 0.3 % of the limit."""
+    return 1e-2 if jnp.zeros(()).dtype == jnp.float64 else 4e-2
+
+
+def secant_steps(spec: ParamSpec, z, dt: float, h: float | None = None) -> np.ndarray:
+    """Secant steps in z (dim,): ``h`` (default :func:`default_secant_step`), and for
+    ``delay`` at least one time step ``dt`` in seconds (:func:`curvature` says why)."""
+    h = default_secant_step() if h is None else h
     dvdz = np.diag(np.asarray(jax.jacfwd(lambda zz: spec.values(spec.to_params(zz)))(
         jnp.asarray(np.asarray(z, np.float64), jnp.zeros(()).dtype)), np.float64))
     out = np.full(spec.dim, float(h))
@@ -149,7 +162,8 @@ def curvature(spec: ParamSpec, z, r0, batch: Batch, prepared: Sequence[PreparedT
               progress: bool = False, chunk_size: int | None = None):
     """Gauss-Newton curvature of the pooled mean squared error (module docstring).
 
-    ``r0``: the residuals at ``z``. The Jacobian is a central secant, ``+-0.01`` in z, and for
+    ``r0``: the residuals at ``z``. The Jacobian is a central secant, ``+-0.01`` in z (float64;
+    ``+-0.04`` in float32: :func:`default_secant_step`), and for
     ``delay`` at least ``+-dt`` in seconds: the delay line interpolates linearly between steps,
     and with the PID's derivative on 1-step differences the outputs zigzag in the delay with
     period ``dt`` (measured: the 0.5 s sled trial's RMS 0.52 deg at 29, 30, 31 ms, 0.61 at 29.5
