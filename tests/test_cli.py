@@ -121,6 +121,22 @@ def test_fit_unknown_holdout_and_empty_dir(tmp_path, capsys):
     assert str(empty) in _error_line(capsys)
 
 
+def test_fit_lm_refuses_other_terms_and_a_jacobian_without_lm(tmp_path, capsys):
+    """fit --method lm with a term that is not least squares, and --jacobian forward with
+    another method: one error line each, nothing written, nothing compiled."""
+    t = np.arange(0, 0.5, 0.01)
+    write_table(tmp_path / "S02_ok.csv", {"time_s": t, "sled_ax_mps2": 0 * t,
+                                          "head_pitch_deg": 0 * t})
+    base = ["fit", "--trials", str(tmp_path / "S02_ok.csv"), "--out", str(tmp_path / "run")]
+    assert cli.main([*base, "--method", "lm", "--objective",
+                     "tracking_rms=1,activation_ripple=30"]) == 2
+    line = _error_line(capsys)
+    assert "method lm" in line and "activation_ripple=30" in line
+    assert cli.main([*base, "--method", "cmaes", "--jacobian", "forward"]) == 2
+    assert "jacobian=forward is an option of method lm" in _error_line(capsys)
+    assert not (tmp_path / "run").exists()
+
+
 def test_fit_with_relative_angles_notes_the_unseen_onset(tmp_path, capsys):
     """--relative-angles without onset_tilt in the loss: a note says what the loss cannot see
     (the run then stops at its contradictory --force --resume, before anything is compiled);

@@ -323,6 +323,10 @@ def cmd_fit(a: argparse.Namespace) -> int:
     if not objective.tracks:
         raise InputError(f"--objective {a.objective!r}: a fit needs a tracking term "
                          "(tracking_rms, tracking_peak or tracking_iso)")
+    if search_cfg.is_lm:
+        from tuning.fit import lm_terms
+
+        lm_terms(objective)  # before the run folder is made
     if a.relative_angles and not objective.terms.get("onset_tilt", 0) > 0:
         _log("note: --relative-angles compares changes from each trial's first sample, so the "
              "loss does not see where the head starts: a fit can start it bent (pre-flexed by "

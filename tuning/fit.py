@@ -136,6 +136,17 @@ def _lm_chunk(search_cfg, spec) -> int:
     return search_cfg.starts * 2 * spec.dim
 
 
+def lm_terms(objective: Objective) -> dict:
+    """The objective's terms, if method ``lm`` can fit it (tracking_rms alone), else an
+    InputError that names the terms."""
+    terms = dict(objective.terms)
+    if set(terms) != {"tracking_rms"}:
+        raise InputError(f"fit: method lm fits a least-squares objective, tracking_rms alone; "
+                         f"got {', '.join(f'{k}={v:g}' for k, v in terms.items())} (use cmaes "
+                         "or gradient for other terms)")
+    return terms
+
+
 def _least_squares(spec, model, fit_prep, prepared, search_cfg, cfg: FitConfig, batch):
     """The fit as a :class:`tuning.least_squares.Problem` (method ``lm``): the pooled tracking
     residuals of the fitted trials, one compiled shape (``starts x 2 dim`` sets per call), the
@@ -144,11 +155,7 @@ def _least_squares(spec, model, fit_prep, prepared, search_cfg, cfg: FitConfig, 
     from tuning.least_squares import Groups, LMOptions, Problem
     from tuning.uncertainty import residual_fn, residual_jacobian_fn, secant_steps
 
-    terms = dict(cfg.objective.terms)
-    if set(terms) != {"tracking_rms"}:
-        raise InputError(f"fit: method lm fits a least-squares objective, tracking_rms alone; "
-                         f"got {', '.join(f'{k}={v:g}' for k, v in terms.items())} (use cmaes "
-                         "or gradient for other terms)")
+    terms = lm_terms(cfg.objective)
     fn = residual_fn(spec, batch, fit_prep, chunk_size=_lm_chunk(search_cfg, spec))
     h = secant_steps(spec, spec.init_z(), model.dt)
     jac = (residual_jacobian_fn(spec, batch, fit_prep) if search_cfg.jacobian == "forward"
@@ -245,6 +252,8 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
                          "or lm")
     if spec.dim == 0:
         raise InputError("fit: the spec has no free parameters")
+    if search_cfg.is_lm:
+        lm_terms(config.objective)  # before anything is written or compiled
     trials = _trials(trials)
     fit_set, held = split_holdout(trials, list(config.holdout))
     prepared = {t.name: prepare_trial(model, t, config.settings, config.lead_in, config.relative)
