@@ -7,6 +7,8 @@
   constants: on a CPU far faster runs than with the model as an argument), the independent
   reference the batch-layer tests compare against.
 * :func:`moment_arms` / :func:`isometric_moments`: static muscle geometry from native MuJoCo.
+* :func:`die_after_checkpoint`: a run killed right after its checkpoint of a given step (the
+  resume tests).
 """
 
 from __future__ import annotations
@@ -17,6 +19,28 @@ import mujoco
 import numpy as np
 
 from mjx_rider.model import NECK_DOFS, RiderModel
+
+
+class Killed(Exception):
+    """The process 'died' (raised by :func:`die_after_checkpoint`)."""
+
+
+def die_after_checkpoint(monkeypatch, step: int):
+    """Make ``RunDir.save_checkpoint`` raise :class:`Killed` once it has written the checkpoint
+    of ``step`` or later; returns the function that puts the real one back (not
+    ``monkeypatch.undo()``, which would also undo the suite's autouse settings)."""
+    from tuning.runlog import RunDir
+
+    real = RunDir.save_checkpoint
+
+    def dying(self, n, state, extra=None):
+        out = real(self, n, state, extra)
+        if n >= step:
+            raise Killed
+        return out
+
+    monkeypatch.setattr(RunDir, "save_checkpoint", dying)
+    return lambda: monkeypatch.setattr(RunDir, "save_checkpoint", real)
 
 
 def jit_rollout(model: RiderModel, settings):

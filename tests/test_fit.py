@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import Killed, die_after_checkpoint
 
 from mjx_rider import csvio, measured_scenarios, rollout
 from mjx_rider import model as M
@@ -251,21 +252,24 @@ def _check_identified(rep, spec, truth, trial, tmp_path, model):
     return rel
 
 
-@pytest.mark.slow
-def test_identifiability_gradient(model, synthetic, tmp_path):
+def _fit_synthetic(model, synthetic, tmp_path, search: SearchConfig):
+    """Fit the synthetic trial by ``search`` into ``tmp_path`` and run the shared checks:
+    ``(report, spec, truth)``."""
     truth, trial = synthetic
     spec = _spec(truth)
     t0 = time.perf_counter()
-    rep = fit(
-        model,
-        [trial],
-        spec,
-        SearchConfig("gradient", steps=20, lr=0.1, lr_decay=0.9),
-        FitConfig(settings=SETTINGS, lead_in=LEAD_IN),
-        RunConfig(tmp_path, progress=False),
-    )
-    print(f"gradient fit: {time.perf_counter() - t0:.1f} s")
+    rep = fit(model, [trial], spec, search, FitConfig(settings=SETTINGS, lead_in=LEAD_IN),
+              RunConfig(tmp_path, progress=False))
+    print(f"{search.method} fit: {time.perf_counter() - t0:.1f} s, {len(rep.history)} "
+          "history rows")
     _check_identified(rep, spec, truth, trial, tmp_path, model)
+    return rep, spec, truth
+
+
+@pytest.mark.slow
+def test_identifiability_gradient(model, synthetic, tmp_path):
+    rep, spec, truth = _fit_synthetic(model, synthetic, tmp_path,
+                                      SearchConfig("gradient", steps=20, lr=0.1, lr_decay=0.9))
     assert rep.uncertainty["kind"] == "curvature" and rep.uncertainty["positive_definite"]
     # the curvature standard errors are consistent with the actual error (< 4 sigma)
     assert np.all(np.abs(rep.values - np.asarray(spec.values(truth))) < 4 * rep.std)
@@ -273,19 +277,9 @@ def test_identifiability_gradient(model, synthetic, tmp_path):
 
 @pytest.mark.slow
 def test_identifiability_cmaes(model, synthetic, tmp_path):
-    truth, trial = synthetic
-    spec = _spec(truth)
-    t0 = time.perf_counter()
-    rep = fit(
-        model,
-        [trial],
-        spec,
-        SearchConfig("cmaes", popsize=6, generations=22, sigma0=0.3, seed=1),
-        FitConfig(settings=SETTINGS, lead_in=LEAD_IN),
-        RunConfig(tmp_path, progress=False),
-    )
-    print(f"cmaes fit: {time.perf_counter() - t0:.1f} s")
-    _check_identified(rep, spec, truth, trial, tmp_path, model)
+    rep, _, _ = _fit_synthetic(model, synthetic, tmp_path,
+                               SearchConfig("cmaes", popsize=6, generations=22, sigma0=0.3,
+                                            seed=1))
     assert rep.uncertainty["kind"] == "population"
 
 
@@ -293,20 +287,8 @@ def test_identifiability_cmaes(model, synthetic, tmp_path):
 # iteration, no reverse pass)
 def test_identifiability_lm(model, synthetic, tmp_path):
     """Levenberg-Marquardt on the secant Jacobian (tuning.least_squares): the same oracle."""
-    truth, trial = synthetic
-    spec = _spec(truth)
-    t0 = time.perf_counter()
-    rep = fit(
-        model,
-        [trial],
-        spec,
-        SearchConfig("lm", steps=15),
-        FitConfig(settings=SETTINGS, lead_in=LEAD_IN),
-        RunConfig(tmp_path, progress=False),
-    )
-    print(f"lm fit: {time.perf_counter() - t0:.1f} s, {len(rep.history)} iterations, "
-          f"{rep.history[-1]['rollouts']} rollouts")
-    _check_identified(rep, spec, truth, trial, tmp_path, model)
+    rep, spec, truth = _fit_synthetic(model, synthetic, tmp_path, SearchConfig("lm", steps=15))
+    print(f"lm: {rep.history[-1]['rollouts']} rollouts")
     assert rep.uncertainty["kind"] == "curvature" and rep.uncertainty["positive_definite"]
     assert np.all(np.abs(rep.values - np.asarray(spec.values(truth))) < 4 * rep.std)
     hist = (tmp_path / "search" / "history.csv").read_text().splitlines()
@@ -371,10 +353,6 @@ def test_lm_refuses_an_objective_that_is_not_least_squares(model, tiny, tmp_path
 # ------------------------------------------------------------------------------------------------
 # resume
 # ------------------------------------------------------------------------------------------------
-class Killed(Exception):
-    pass
-
-
 @pytest.fixture(scope="module")
 def tiny(model, tmp_path_factory):
     """A 0.2 s trial after a 0.1 s lead-in (one cheap world per evaluation)."""
@@ -406,18 +384,10 @@ def test_killed_cmaes_fit_resumes_to_the_same_result(model, tiny, tmp_path, monk
 
     full = run("full")
 
-    real = RunDir.save_checkpoint
-
-    def dying(self, step, state, extra=None):  # the process dies right after checkpoint 2
-        out = real(self, step, state, extra)
-        if step >= 2:
-            raise Killed
-        return out
-
-    monkeypatch.setattr(RunDir, "save_checkpoint", dying)
+    revive = die_after_checkpoint(monkeypatch, 2)  # the process dies right after checkpoint 2
     with pytest.raises(Killed):
         run("run")
-    monkeypatch.setattr(RunDir, "save_checkpoint", real)
+    revive()
     assert not (tmp_path / "run" / "result.json").exists()
     assert RunDir(tmp_path / "run" / "search").checkpoint_steps()[-1] == 2
 

@@ -13,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+from _helpers import Killed, die_after_checkpoint
 
 from tuning import least_squares as ls
 from tuning.driver import RunConfig
@@ -127,26 +128,14 @@ def test_failed_rollouts_are_never_accepted():
     assert out.history[0]["jacobian_columns_failed"] == 1
 
 
-class Killed(Exception):
-    pass
-
-
 def test_killed_run_resumes_bit_identically(tmp_path, monkeypatch):
     args = (decay, GROUPS_DECAY, np.array([[0.0, 0.0, 0.0], [1.0, 1.0, 1.0]]),
             ls.LMOptions(h=1e-5, tol=1e-14))
     full = ls.lm_fit(*args, steps=8, run=RunConfig(RunDir(tmp_path / "full"), progress=False))
-    real = RunDir.save_checkpoint
-
-    def dying(self, step, state, extra=None):
-        out = real(self, step, state, extra)
-        if step >= 3:
-            raise Killed
-        return out
-
-    monkeypatch.setattr(RunDir, "save_checkpoint", dying)
+    revive = die_after_checkpoint(monkeypatch, 3)
     with pytest.raises(Killed):
         ls.lm_fit(*args, steps=8, run=RunConfig(RunDir(tmp_path / "run"), progress=False))
-    monkeypatch.setattr(RunDir, "save_checkpoint", real)
+    revive()
     again = ls.lm_fit(*args, steps=8, run=RunConfig(RunDir(tmp_path / "run"), resume=True,
                                                     progress=False))
     np.testing.assert_array_equal(again.z, full.z)
