@@ -80,22 +80,27 @@ class Groups(NamedTuple):
         return cls(np.repeat(np.arange(len(sizes)), sizes), sizes)
 
 
+def _smooth_rms(r: np.ndarray, groups: Groups) -> np.ndarray:
+    """(K, M) smooth RMS of each group of each row of ``r`` (K, N); non-finite residuals
+    count as 0 (the callers mark those rows)."""
+    r = np.nan_to_num(np.atleast_2d(np.asarray(r, np.float64)), nan=0.0, posinf=0.0,
+                      neginf=0.0)
+    ss = np.zeros((r.shape[0], len(groups.sizes)))
+    np.add.at(ss.T, groups.index, (r**2).T)
+    return np.sqrt(ss / groups.sizes + EPS**2)
+
+
 def losses(r: np.ndarray, groups: Groups) -> np.ndarray:
     """``f`` of each row of ``r`` (K, N): the mean over groups of the smooth RMS (inf for a row
     with a non-finite residual)."""
-    r = np.atleast_2d(np.asarray(r, np.float64))
-    ms = np.zeros((r.shape[0], len(groups.sizes)))
-    np.add.at(ms.T, groups.index, (np.nan_to_num(r, nan=0.0, posinf=0.0, neginf=0.0) ** 2).T)
-    f = np.mean(np.sqrt(ms / groups.sizes + EPS**2), axis=1)
-    return np.where(np.all(np.isfinite(r), axis=1), f, np.inf)
+    f = np.mean(_smooth_rms(r, groups), axis=1)
+    return np.where(np.all(np.isfinite(np.atleast_2d(r)), axis=1), f, np.inf)
 
 
 def weights(r: np.ndarray, groups: Groups) -> np.ndarray:
     """``sqrt(2 c_m)`` per residual (N,): ``A = J_w^T J_w``, ``g = J_w^T r_w`` with
     ``J_w, r_w`` the rows scaled by it (module docstring, step 2)."""
-    ms = np.bincount(groups.index, weights=np.asarray(r, np.float64) ** 2,
-                     minlength=len(groups.sizes)) / groups.sizes
-    s = np.sqrt(ms + EPS**2)
+    s = _smooth_rms(r, groups)[0]
     c = 1.0 / (2 * len(groups.sizes) * groups.sizes * s)
     return np.sqrt(2 * c)[groups.index]
 
@@ -158,13 +163,14 @@ def levenberg_marquardt(residuals: Callable[[np.ndarray], np.ndarray], groups: G
         z0s = np.atleast_2d(np.asarray(z0s, np.float64))
         r = np.asarray(residuals(z0s), np.float64).reshape(z0s.shape[0], n_res)
         S, d = z0s.shape
-        return {"z": z0s, "loss": losses(r, groups), "r": r,
+        f = losses(r, groups)
+        return {"z": z0s, "loss": f, "r": r,
                 "lam": np.full(S, float(options.lam0)), "J": np.zeros((S, n_res, d)),
                 "J_fresh": np.zeros(S, np.int8), "stopped": np.zeros(S, np.int8),
                 "small": np.zeros(S, np.int8), "iteration": np.int64(0),
                 "rollouts": np.int64(S),
-                "n_failed_total": np.int64(int((~np.isfinite(losses(r, groups))).sum())),
-                "best_so_far": np.float64(np.min(losses(r, groups)))}
+                "n_failed_total": np.int64(int((~np.isfinite(f)).sum())),
+                "best_so_far": np.float64(np.min(f))}
 
     def step(state):
         z, loss, r = state["z"], state["loss"], state["r"]

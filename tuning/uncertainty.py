@@ -24,7 +24,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider.batch import Batch
-from tuning.prepare import PreparedTrial, residuals
+from tuning.prepare import PreparedTrial, residuals, simulated
 from tuning.spec import ParamSpec
 
 
@@ -105,10 +105,9 @@ def residual_jacobian_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[Prepa
         for i in range(zs.shape[0]):
             outs = [SimpleNamespace(head=h[i, m]) for m in range(len(prepared))]
             r = residuals(prepared, outs)
-            parts = []
+            parts = []  # simulated() is linear in the head: it maps the tangents alike
             for m, pt in enumerate(prepared):
-                d = jac[i, m, pt.start: pt.start + len(pt.t)]  # (L, 2, dim)
-                d = d - float(pt.reference.relative) * d[:1]
+                d = simulated(pt, SimpleNamespace(head=jac[i, m]))  # (L, 2, dim)
                 parts.append(d[:, pt.channels].reshape(-1, spec.dim))
             J = np.concatenate(parts).astype(np.float64)
             ok = np.all(status[i] == 0)
