@@ -39,7 +39,6 @@ from pathlib import Path
 import numpy as np
 
 HERE = Path(__file__).resolve().parent
-FLEXOR = {"kp": 5.0, "ki": 14.0, "kd": 0.16}
 
 
 def _parse(argv):
@@ -56,21 +55,21 @@ def _parse(argv):
 
 
 def setup():
-    """(model, batch of the one trial, spec of kp, ki, delay, truth z)."""
+    """(model, batch of the one trial, spec of kp, ki, delay, truth z): the identifiability
+    study's ``smooth`` case (experiments/identifiability.py), with its 5 ms derivative filter."""
+    sys.path.insert(0, str(HERE.parent / "experiments"))
+    import identifiability as ident
+
     from mjx_rider import model as M
-    from mjx_rider import params as rp
     from mjx_rider import rollout
-    from mjx_rider import scenarios as sc
     from mjx_rider.batch import make_batch
-    from tuning.spec import KI_BOUNDS, KP_BOUNDS, Free, ParamSpec
+    from tuning.spec import ParamSpec
 
     model = M.load("rider")
-    truth = rp.from_dict({"flexor": FLEXOR}, rp.default_params(
-        delay=0.03, tau_act=0.01, tau_deact=0.04, tau_d=0.005))
-    scen = sc.sled(model.dt, lead_in=0.3, accel_g=0.6, t_acc=0.5, t_cruise=0, t_brake=0)
+    truth = ident.truth_params(0.005, "smooth")
+    ((_, scen, _, _),) = ident.scenarios(model.dt, "smooth")
     batch = make_batch(model, [scen], rollout.Settings(record_every=2))
-    spec = ParamSpec((Free("flexor.kp", *KP_BOUNDS, log=True), Free("flexor.ki", *KI_BOUNDS),
-                      Free("delay", 0.0, 0.12)), base=truth)
+    spec = ParamSpec(ident.free_entries("smooth"), base=truth)
     z0 = np.asarray(spec.z_of_values(spec.values(truth)), np.float64)
     return model, batch, spec, z0
 
