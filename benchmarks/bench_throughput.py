@@ -108,8 +108,11 @@ VARIANTS = {
     "passive": "+ site tendons, no xfrc_applied sum (4be53a8's algorithm, with today's segment "
                "order and padding); mjx's passive forces, actuation, Cholesky and Euler",
     "solve": "+ no zero passive forces, plain tendon motors; mjx's Cholesky and Euler",
+    "jacobian": "+ the Cholesky written out, the plain Euler advance; the tendon Jacobian "
+                "ten_J formed and multiplied (3331f15 to ad63951)",
 }
-_OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False)  # mjx's, as before
+# mjx's, as before
+_OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False)
 
 
 @contextlib.contextmanager
@@ -132,7 +135,8 @@ def variant(name: str):
         opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True, **_OLD),
                 "armature": dict(lean_tendons=False, xfrc=True, **_OLD),
                 "passive": _OLD,
-                "solve": dict(lean_solve=False)}[name]
+                "solve": dict(lean_solve=False, lean_jacobian=False),
+                "jacobian": dict(lean_jacobian=False)}[name]
         ns = types.SimpleNamespace(**{k: getattr(K, k) for k in ("fwd_position", "fwd_velocity",
                                                                   "fwd_acceleration",
                                                                   "fwd_actuation", "euler",

@@ -7,7 +7,7 @@
 #
 #   (set a variable empty to skip its rows)
 #   [BUDGET=550] [BEFORE=4096,16384] [VARIANTS=mjx,kinematics,armature] [BATCHES=...]
-#   [PAPER=10000] [GRAD=1024] [PROFILE=4096] bash benchmarks/gpu_kinematics_call.sh OUT_DIR
+#   [PAPER=10000] [PAPER_SECONDS=8,0] [GRAD=1024] [PROFILE=4096] bash benchmarks/gpu_kinematics_call.sh OUT_DIR
 #   (PROFILE: the profile's batch)
 set -u
 out=${1:?usage: gpu_kinematics_call.sh OUT_DIR}
@@ -26,7 +26,8 @@ echo "== throughput, before/after (limit $(( $(left) * share / 10 )) s)"
 timeout -k 5 $(( $(left) * share / 10 )) "$PYTHON" "$here/bench_throughput.py" \
   --before "${BEFORE-4096,16384}" --variants "${VARIANTS-mjx,kinematics,armature}" \
   --batches "${BATCHES-1,4096,16384,65536}" \
-  --grad-batches "${GRAD-1024}" --paper "${PAPER:-10000}" --out "$out" 2>&1 | grep -v warp
+  --grad-batches "${GRAD-1024}" --paper "${PAPER:-10000}" --paper-seconds "${PAPER_SECONDS-8,0}" \
+  --out "$out" 2>&1 | grep -v warp
 pb=${PROFILE:-4096}
 echo "== kernel profile, $pb worlds, CUDA command buffers off (limit $(( $(left) / 2 )) s)"
 XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" \

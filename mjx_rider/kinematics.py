@@ -87,6 +87,12 @@ class Plan(NamedTuple):
     # where every actuator is a plain tendon motor (lean_actuation); None: mjx's fwd_actuation
     dense_solve: bool  # nv <= DENSE_NV, dense mass matrix: the Cholesky written out
     euler_damping: bool  # some dof damping: mjx's euler re-factors M + h D
+    point_forces: bool  # no tendon Jacobian: velocities and forces through the path's sites
+    seg_body: np.ndarray  # (nseg, 2) the body of each end
+    seg_tendon: np.ndarray  # (nseg,) the tendon of each segment
+    end_body: np.ndarray  # (nbody, kb) the segment ends (seg * 2 + end) on each body ...
+    end_pad: np.ndarray  # (nbody, kb) ... with weight 0 for padding
+    dof_body: np.ndarray  # (nv, nbody) 1 where the dof moves the body (ancestor mask)
 
 
 DENSE_NV = 16  # the largest nv whose Cholesky is written out (dense_solve)
@@ -124,11 +130,13 @@ def plan(
     lean_passive: bool = True,
     lean_actuation: bool = True,
     lean_solve: bool = True,
+    lean_jacobian: bool = True,
 ) -> Plan:
     """The :class:`Plan` of a host model. ``lean_tendons=False`` / ``skip_armature=False`` /
-    ``lean_passive=False`` / ``lean_actuation=False`` / ``lean_solve=False`` keep ``mjx``'s own
-    tendon stage / armature terms / passive forces / actuation / Cholesky and Euler step (the
-    before rows of the benchmarks); ``xfrc=True`` keeps ``mjx``'s accumulation of
+    ``lean_passive=False`` / ``lean_actuation=False`` / ``lean_solve=False`` /
+    ``lean_jacobian=False`` keep ``mjx``'s own tendon stage / armature terms / passive forces /
+    actuation / Cholesky and Euler step / the tendon Jacobian ``ten_J`` (the before rows of
+    the benchmarks); ``xfrc=True`` keeps ``mjx``'s accumulation of
     ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is rebuilt each step)."""
     armature = bool(np.any(mj.tendon_armature != 0)) or not skip_armature
     sites = mj.ntendon > 0 and bool(np.all(mj.wrap_type == _SITE)) and lean_tendons
@@ -166,6 +174,28 @@ def plan(
         and mj.opt.viscosity == 0
         and mj.opt.density == 0
     )
+    actuation = _plain_tendon_motors(mj) if lean_actuation else None
+    # the tendon Jacobian has no reader when the tendons drive nothing but plain motors
+    # (no armature, tendon springs, dampers or limits): module docstring, change 6
+    points = (
+        sites
+        and lean_jacobian
+        and actuation is not None
+        and not armature
+        and not np.any(mj.tendon_stiffness)
+        and not np.any(mj.tendon_damping)
+        and not np.any(mj.tendon_limited)
+    )
+    seg_tendon = np.zeros(len(segs), int)
+    for t, ids in enumerate(per):
+        seg_tendon[first[t] : first[t] + len(ids) - 1] = t
+    ends = [np.flatnonzero(body.ravel() == b) for b in range(mj.nbody)]
+    kb = max((len(e) for e in ends), default=0)
+    end_body = np.zeros((mj.nbody, kb), int)
+    end_pad = np.zeros((mj.nbody, kb))
+    for b, e in enumerate(ends):
+        end_body[b, : len(e)] = e
+        end_pad[b, : len(e)] = 1.0
     dense = 0 < mj.nv <= DENSE_NV and mj.opt.jacobian != int(mujoco.mjtJacobian.mjJAC_SPARSE)
     eulerdamp = not mj.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
     return Plan(
@@ -180,9 +210,15 @@ def plan(
         np.asarray(mj.wrap_objid if sites else [], int),
         xfrc,
         passive and lean_passive,
-        _plain_tendon_motors(mj) if lean_actuation else None,
+        actuation,
         dense and lean_solve,
         bool(eulerdamp and np.any(mj.dof_damping)) or not lean_solve,
+        bool(points),
+        body,
+        seg_tendon,
+        end_body,
+        end_pad,
+        anc.T.copy(),
     )
 
 
@@ -266,9 +302,9 @@ def _dot3(a, b):  # (..., 3) x (nv, 3) -> (..., nv), as three fused products
     return sum(a[..., k, None] * b[:, k] for k in range(3))
 
 
-def _segments(d: mjx.Data, pl: Plan):
-    """(tendon lengths, tendon Jacobian) from per-segment arrays with the spatial axis minor,
-    the segments' moments (nseg, nv), and a gather-sum into tendons."""
+def _geometry(d: mjx.Data, pl: Plan):
+    """Per segment: its end points (nseg, 2, 3), length (nseg,) and unit vector (nseg, 3),
+    from end 0 to end 1 (MuJoCo's rule for a zero-length segment)."""
     p = d.site_xpos[pl.seg_site]  # (nseg, 2, 3)
     dif = p[:, 1] - p[:, 0]
     sq = jnp.sum(dif * dif, axis=-1)
@@ -280,6 +316,18 @@ def _segments(d: mjx.Data, pl: Plan):
         jnp.array([1.0, 0.0, 0.0], dif.dtype),
         dif / jnp.where(tiny, 1.0, length)[:, None],
     )
+    return p, length, vec
+
+
+def _to_tendons(x, pl: Plan):  # per segment (nseg, ...) -> per tendon, a static gather-sum
+    pad = pl.ten_pad.reshape(pl.ten_pad.shape + (1,) * (x.ndim - 1))
+    return jnp.sum(x[pl.ten_seg] * pad, axis=1)
+
+
+def _segments(d: mjx.Data, pl: Plan):
+    """(tendon lengths, tendon Jacobian) from per-segment arrays with the spatial axis minor,
+    the segments' moments (nseg, nv), and a gather-sum into tendons."""
+    p, length, vec = _geometry(d, pl)
     ang, lin = d.cdof[:, :3], d.cdof[:, 3:]  # (nv, 3) each
     # a point's Jacobian column j: lin_j + ang_j x (point - origin); dotted with vec:
     # lin_j . vec + ang_j . ((point - origin) x vec)
@@ -287,9 +335,35 @@ def _segments(d: mjx.Data, pl: Plan):
     lv = _dot3(vec, lin)[:, None]  # (nseg, 1, nv)
     ends = (lv + _dot3(w, ang)) * pl.seg_mask  # (nseg, 2, nv)
     moment = (ends[:, 1] - ends[:, 0]) * pl.seg_moving[:, None]
-    ten_length = jnp.sum(length[pl.ten_seg] * pl.ten_pad, axis=1)
-    ten_j = jnp.sum(moment[pl.ten_seg] * pl.ten_pad[..., None], axis=1)
-    return ten_length, ten_j
+    return _to_tendons(length, pl), _to_tendons(moment, pl)
+
+
+def path_velocity(d: mjx.Data, pl: Plan) -> jax.Array:
+    """(ntendon,) tendon velocities without the tendon Jacobian: each segment's rate is its
+    unit vector dotted with the difference of its end points' velocities, read off the bodies'
+    spatial velocities ``cvel`` (``smooth.com_vel`` already run). Equal to ``ten_J qvel``."""
+    p, _, vec = _geometry(d, pl)
+    r = p - d.subtree_com[pl.seg_root]  # (nseg, 2, 3) from the com frame's origin
+    cv = d.cvel[pl.seg_body]  # (nseg, 2, 6): [angular, linear at the origin]
+    v = cv[..., 3:] + jnp.cross(cv[..., :3], r)
+    rate = jnp.sum(vec * (v[:, 1] - v[:, 0]), axis=-1) * pl.seg_moving
+    return _to_tendons(rate, pl)
+
+
+def path_forces(d: mjx.Data, pl: Plan, tension: jax.Array) -> jax.Array:
+    """(nv,) ``ten_J^T tension`` without the tendon Jacobian: a tendon's force acts at each
+    segment's ends as two point forces along the segment (``+f vec`` on end 1, ``-f vec`` on
+    end 0); each body's resulting wrench about the com frame's origin is summed (a static
+    gather over the ends on it), then over the bodies each dof moves, and dotted with
+    ``cdof``."""
+    p, _, vec = _geometry(d, pl)
+    r = p - d.subtree_com[pl.seg_root]
+    f1 = (tension[pl.seg_tendon] * pl.seg_moving)[:, None] * vec  # (nseg, 3) on end 1
+    f = jnp.stack([-f1, f1], axis=1)  # (nseg, 2, 3)
+    wrench = jnp.concatenate([jnp.cross(r, f), f], axis=-1).reshape(-1, 6)  # [torque, force]
+    body = jnp.sum(wrench[pl.end_body] * pl.end_pad[..., None], axis=1)  # (nbody, 6)
+    moved = jnp.sum(pl.dof_body[..., None] * body[None], axis=1)  # (nv, 6)
+    return jnp.sum(d.cdof * moved, axis=-1)
 
 
 def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
@@ -300,7 +374,10 @@ def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     other layouts, the per-segment quantities as (component, segment) rows with the tendon
     sum fused or by equal-count groups, and an earlier per-tendon-slot one, were each slower on
     an H100: benchmarks/results/gpu_2026-12-22d.md.)"""
-    ten_length, ten_j = _segments(d, pl)
+    if pl.point_forces:  # no reader of ten_J (change 6): the template's zeros stay
+        ten_length, ten_j = _to_tendons(_geometry(d, pl)[1], pl), d._impl.ten_J
+    else:
+        ten_length, ten_j = _segments(d, pl)
     nwrap = pl.wrap_site.size
     num = np.asarray(m.tendon_num)
     xpos = d.site_xpos[pl.wrap_site]
@@ -348,7 +425,12 @@ def _rowdot(a, b):  # (n, k) x (k,) -> (n,) as a reduction over the minor axis, 
 def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     """``mjx.fwd_velocity`` with the changes of the module docstring."""
     with jax.named_scope("fwd_velocity"):
-        ten_velocity = _rowdot(d._impl.ten_J, d.qvel)
+        with jax.named_scope("com_vel"):
+            d = smooth.com_vel(m, d)
+        if pl.point_forces:
+            ten_velocity = path_velocity(d, pl)
+        else:
+            ten_velocity = _rowdot(d._impl.ten_J, d.qvel)
         if pl.actuation is None:
             act_velocity = d._impl.actuator_moment @ d.qvel
         else:  # a plain tendon motor's velocity: gear x its tendon's
@@ -356,8 +438,6 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
         d = d.tree_replace(
             {"_impl.actuator_velocity": act_velocity, "_impl.ten_velocity": ten_velocity}
         )
-        with jax.named_scope("com_vel"):
-            d = smooth.com_vel(m, d)
         with jax.named_scope("passive"):
             if pl.no_passive:  # nothing passive in the model: mjx would sum zeros
                 zero = jnp.zeros_like(d.qvel)
@@ -383,7 +463,10 @@ def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
         per_tendon = jnp.where(
             jnp.asarray(of >= 0), (m.actuator_gear[:, 0] * force)[np.maximum(of, 0)], 0.0
         )
-        qfrc = jnp.sum(d._impl.ten_J * per_tendon[:, None], axis=0)
+        if pl.point_forces:
+            qfrc = path_forces(d, pl, per_tendon)
+        else:
+            qfrc = jnp.sum(d._impl.ten_J * per_tendon[:, None], axis=0)
         return d.replace(
             act_dot=jnp.zeros((m.na,), force.dtype), actuator_force=force, qfrc_actuator=qfrc
         )

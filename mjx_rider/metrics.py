@@ -84,7 +84,8 @@ def _w(out, w):
 def wmean(x, w):
     """Weighted mean of ``x`` (n, ...) over the first axis; 0 for an empty window."""
     w = jnp.asarray(w, x.dtype)
-    return jnp.tensordot(w, x, axes=(0, 0)) / jnp.maximum(jnp.sum(w), 1.0)
+    s = jnp.tensordot(w, x, axes=(0, 0), precision=jax.lax.Precision.HIGHEST)  # not TF32
+    return s / jnp.maximum(jnp.sum(w), 1.0)
 
 
 def wmax(x, w):

@@ -18,6 +18,14 @@ from ``helmet_mass`` / ``helmet_com``, traced; nothing with ``helmet_mass = 0``)
 leaves the physical range is frozen at its last good state and flagged, so it cannot poison a
 batch (``status``: 0 ok, 1 diverged, 2 non-finite).
 
+The step's matrix products (MJX's frames, inertias and bias forces; the plant's group means) run
+at full float32 precision (``Settings.matmul_precision = "highest"``). Under JAX's default an
+NVIDIA GPU computes float32 matrix products in TF32 (10-bit mantissa): on an H100 the 0.6 g test
+trial's head pitch then differed from the float64 CPU rollout by up to 1.84 deg, against
+0.0047 deg at "highest", and its finite-difference sensitivities were noise; the forward rate
+was the same within 1.3 % (16.77 vs 16.55 M world-steps/s at 65,536 worlds;
+``benchmarks/results/gpu_2026-12-23b.md``). CPUs compute float32 products in full either way.
+
 Divergence is judged on physical quantities (:func:`_status`, ``passive.diverged``): a neck
 joint more than ``passive.DIVERGE_MARGIN`` (0.35 rad, 20 deg) past the angle where its passive
 moment reaches ``M_CAP`` (150 N m: far beyond the passive range of motion, several times the
@@ -54,6 +62,10 @@ class Settings(NamedTuple):
     record_state: bool = False  # also return qpos and each muscle's activation (for render)
     max_delay: float = MAX_DELAY_S  # s, length of the delay line (params.BOUNDS' delay limit)
     checkpoint: bool = False  # jax.checkpoint each recorded block (long reverse-mode horizons)
+    # the precision of the step's matrix products (jax.default_matmul_precision): "highest",
+    # full float32, by default; "default" lets a GPU round float32 products to TF32 (module
+    # docstring: 1.8 deg of head pitch on an H100 for ~1 % of speed)
+    matmul_precision: str = "highest"
 
 
 class Outputs(NamedTuple):
@@ -184,6 +196,11 @@ def _initial(prog: _Program, mx, p, drive: Drive):
 
 
 def _rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive) -> Result:
+    with jax.default_matmul_precision(prog.cfg.matmul_precision):  # set at trace time
+        return _traced_rollout(prog, mx, p, drive)
+
+
+def _traced_rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive) -> Result:
     cfg, ne = prog.cfg, prog.cfg.record_every
     mx = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)  # the head wears p's helmet
     d0, carry = _initial(prog, mx, p, drive)

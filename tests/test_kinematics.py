@@ -1,6 +1,7 @@
 """mjx_rider.kinematics against native MuJoCo (float64) and against mjx's own stages.
 
-The oracle is ``mujoco.mj_forward``: body frames, site positions, tendon lengths and moment arms,
+The oracle is ``mujoco.mj_forward``: body frames, site positions, tendon lengths, velocities and
+moment arms (or, where the tendon Jacobian is not formed, the actuator forces it would give),
 the mass matrix, bias forces and the smooth acceleration, at random states of the rider and of a
 small test model with slide joints, a tendon whose two sites share a body and tendons of 2 to 4
 sites. Then: the structure the rewrite exists for (no fused kernel of the vmapped position stage
@@ -9,6 +10,9 @@ writes out a long quaternion chain: ``mjx_rider.hlo.fusion_expansion``), the fal
 """
 
 from __future__ import annotations
+
+import functools
+import operator
 
 import jax
 import jax.numpy as jnp
@@ -110,8 +114,8 @@ def _native(mj: mujoco.MjModel, q, v, u) -> dict:
     }
 
 
-def _ours(mj: mujoco.MjModel, mx, q, v, u) -> dict:
-    pl = K.plan(mj)
+def _ours(mj: mujoco.MjModel, mx, q, v, u, **plan_kw) -> dict:
+    pl = K.plan(mj, **plan_kw)
     d = mjx.make_data(mx).replace(qpos=jnp.asarray(q), qvel=jnp.asarray(v), ctrl=jnp.asarray(u))
     d = K.fwd_position(mx, d, pl)
     d = K.fwd_velocity(mx, d, pl)
@@ -133,12 +137,22 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u) -> dict:
     }
 
 
-@pytest.mark.parametrize("which", ["small", "motors", "rider"])
-def test_stages_match_native_mujoco(which):
+@pytest.mark.parametrize(
+    "which,jacobian", [("small", True), ("motors", False), ("motors", True), ("rider", False),
+                       ("rider", True)]
+)
+def test_stages_match_native_mujoco(which, jacobian):
+    """Every stage's output against mj_forward; with the tendon Jacobian formed
+    (``lean_jacobian=False``) and, where the model allows it (plain tendon motors: motors,
+    rider), without it: tendon velocities and actuator forces through the path's sites."""
     mj = _load(which)
     mx = mjx.put_model(mj)
+    points = K.plan(mj, lean_jacobian=not jacobian).point_forces
+    assert points == (not jacobian)  # the plan takes the route asked for
     for q, v, u in zip(*_states(mj, 3, seed=7)):
-        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u)
+        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, lean_jacobian=not jacobian)
+        if points:
+            want.pop("ten_J")  # not formed: nothing reads it
         for k, w in want.items():
             g = np.asarray(got[k])
             scale = max(1.0, float(np.max(np.abs(w))))
@@ -155,11 +169,22 @@ def test_small_model_exercises_the_cases():
     assert pl.ten_seg.shape == (3, 3) and pl.ten_pad.sum() == 3 + 1 + 2  # padding used
     assert pl.no_passive and pl.dense_solve and not pl.euler_damping
     assert pl.actuation is None  # a joint motor: mjx's fwd_actuation
+    assert not pl.point_forces  # the joint motor needs the transmission's moments
     mo = K.plan(mujoco.MjModel.from_xml_string(MOTORS))
     assert list(mo.actuation) == [0, 2, 1] and not mo.no_passive and mo.euler_damping
+    assert mo.point_forces  # joint springs do not read ten_J
+    assert sorted(map(int, mo.end_pad.sum(1))) == sorted(
+        int(n) for n in np.bincount(mo.seg_body.ravel(), minlength=mj.nbody)
+    )  # every segment end is gathered on its body once
     rider = K.plan(M.load().mj)  # every shortcut holds for the rider
-    assert rider.site_tendons and rider.no_passive and rider.dense_solve
+    assert rider.site_tendons and rider.no_passive and rider.dense_solve and rider.point_forces
     assert rider.actuation is not None and not rider.euler_damping and not rider.armature
+    for xml in (
+        SMALL.replace('<spatial name="t2">', '<spatial name="t2" stiffness="5">'),
+        SMALL.replace('<spatial name="t2">', '<spatial name="t2" limited="true" range="0 1">'),
+    ):  # a tendon spring or limit reads ten_J: it is formed again
+        assert not K.plan(mujoco.MjModel.from_xml_string(xml.replace(
+            '<motor joint="h1"/>', ""))).point_forces
     assert {int(t) for t in mj.jnt_type} == {
         int(mujoco.mjtJoint.mjJNT_SLIDE),
         int(mujoco.mjtJoint.mjJNT_HINGE),
@@ -178,17 +203,24 @@ def test_rider_stages_match_mjx_batched():
         d = mjx.fwd_velocity(mx, mjx.fwd_position(mx, d0.replace(qpos=q, qvel=v, ctrl=u)))
         return mjx.fwd_acceleration(mx, mjx.fwd_actuation(mx, d))
 
-    def ours(q, v, u):
+    def ours(q, v, u, pl=pl):
         d = K.fwd_velocity(mx, K.fwd_position(mx, d0.replace(qpos=q, qvel=v, ctrl=u), pl), pl)
         return K.fwd_acceleration(mx, K.fwd_actuation(mx, d, pl), pl)
 
+    jac = K.plan(mj, lean_jacobian=False)
     a, b = jax.jit(jax.vmap(ref))(q, v, u), jax.jit(jax.vmap(ours))(q, v, u)
-    for name in ("xpos", "xquat", "site_xpos", "ten_length", "qfrc_bias", "qfrc_actuator"):
-        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
-        np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(), err_msg=name)
-    np.testing.assert_allclose(b._impl.ten_J, a._impl.ten_J, atol=1e-12)
-    np.testing.assert_allclose(b._impl.wrap_xpos, a._impl.wrap_xpos, atol=1e-12)
-    np.testing.assert_array_equal(b._impl.ten_wrapadr, a._impl.ten_wrapadr)
+    c = jax.jit(jax.vmap(functools.partial(ours, pl=jac)))(q, v, u)
+    for name in ("xpos", "xquat", "site_xpos", "ten_length", "qfrc_bias", "qfrc_actuator",
+                 "qacc_smooth", "_impl.ten_velocity"):
+        x = np.asarray(operator.attrgetter(name)(a))
+        for got in (b, c):
+            y = np.asarray(operator.attrgetter(name)(got))
+            np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(),
+                                       err_msg=name)
+    np.testing.assert_allclose(c._impl.ten_J, a._impl.ten_J, atol=1e-12)
+    for got in (b, c):
+        np.testing.assert_allclose(got._impl.wrap_xpos, a._impl.wrap_xpos, atol=1e-12)
+        np.testing.assert_array_equal(got._impl.ten_wrapadr, a._impl.ten_wrapadr)
 
 
 def test_position_stage_has_no_written_out_quaternion_chain():
