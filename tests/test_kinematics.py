@@ -138,8 +138,8 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u, **plan_kw) -> dict:
 
 
 @pytest.mark.parametrize(
-    "which,jacobian", [("small", True), ("motors", False), ("motors", True), ("rider", False),
-                       ("rider", True)]
+    "which,jacobian",
+    [("small", True), ("motors", False), ("motors", True), ("rider", False), ("rider", True)],
 )
 def test_stages_match_native_mujoco(which, jacobian):
     """Every stage's output against mj_forward; with the tendon Jacobian formed
@@ -183,8 +183,9 @@ def test_small_model_exercises_the_cases():
         SMALL.replace('<spatial name="t2">', '<spatial name="t2" stiffness="5">'),
         SMALL.replace('<spatial name="t2">', '<spatial name="t2" limited="true" range="0 1">'),
     ):  # a tendon spring or limit reads ten_J: it is formed again
-        assert not K.plan(mujoco.MjModel.from_xml_string(xml.replace(
-            '<motor joint="h1"/>', ""))).point_forces
+        assert not K.plan(
+            mujoco.MjModel.from_xml_string(xml.replace('<motor joint="h1"/>', ""))
+        ).point_forces
     assert {int(t) for t in mj.jnt_type} == {
         int(mujoco.mjtJoint.mjJNT_SLIDE),
         int(mujoco.mjtJoint.mjJNT_HINGE),
@@ -210,13 +211,20 @@ def test_rider_stages_match_mjx_batched():
     jac = K.plan(mj, lean_jacobian=False)
     a, b = jax.jit(jax.vmap(ref))(q, v, u), jax.jit(jax.vmap(ours))(q, v, u)
     c = jax.jit(jax.vmap(functools.partial(ours, pl=jac)))(q, v, u)
-    for name in ("xpos", "xquat", "site_xpos", "ten_length", "qfrc_bias", "qfrc_actuator",
-                 "qacc_smooth", "_impl.ten_velocity"):
+    for name in (
+        "xpos",
+        "xquat",
+        "site_xpos",
+        "ten_length",
+        "qfrc_bias",
+        "qfrc_actuator",
+        "qacc_smooth",
+        "_impl.ten_velocity",
+    ):
         x = np.asarray(operator.attrgetter(name)(a))
         for got in (b, c):
             y = np.asarray(operator.attrgetter(name)(got))
-            np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(),
-                                       err_msg=name)
+            np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(), err_msg=name)
     np.testing.assert_allclose(c._impl.ten_J, a._impl.ten_J, atol=1e-12)
     for got in (b, c):
         np.testing.assert_allclose(got._impl.wrap_xpos, a._impl.wrap_xpos, atol=1e-12)

@@ -40,7 +40,7 @@ def test_rollout_and_its_gradient_use_full_precision_products():
     full = "(Precision.HIGHEST, Precision.HIGHEST)"
     for prec, want in (("highest", full), ("default", "(Precision.DEFAULT, Precision.DEFAULT)")):
         ro = rollout.make_rollout(model, rollout.Settings(record_every=10, matmul_precision=prec))
-        fwd = _precisions(lambda p: ro(mx, p, drive), p)
+        fwd = _precisions(lambda p, ro=ro: ro(mx, p, drive), p)
         assert set(fwd) == {want} and sum(fwd.values()) > 50, (prec, fwd)  # MJX's and ours
     ro = rollout.make_rollout(model, rollout.Settings(record_every=10))
 
