@@ -110,6 +110,8 @@ VARIANTS = {
     "solve": "+ no zero passive forces, plain tendon motors; mjx's Cholesky and Euler",
     "jacobian": "+ the Cholesky written out, the plain Euler advance; the tendon Jacobian "
                 "ten_J formed and multiplied (3331f15 to ad63951)",
+    "points": "today's step with the point-force tendon route forced on (no ten_J; "
+              "kinematics.plan's default on a CPU backend only)",
 }
 # mjx's, as before
 _OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False)
@@ -126,21 +128,24 @@ def variant(name: str):
 
     if name == "mjx":
         ns = types.SimpleNamespace(fwd_position=lambda m, d, pl: mjx.fwd_position(m, d),
-                                   fwd_velocity=lambda m, d, pl: mjx.fwd_velocity(m, d),
+                                   fwd_velocity=lambda m, d, pl, g=None: mjx.fwd_velocity(m, d),
                                    fwd_acceleration=lambda m, d, pl: mjx.fwd_acceleration(m, d),
-                                   fwd_actuation=lambda m, d, pl: mjx.fwd_actuation(m, d),
+                                   fwd_actuation=lambda m, d, pl, g=None: mjx.fwd_actuation(m, d),
                                    euler=lambda m, d, pl: mjx.euler(m, d),
-                                   kinematics=mjx.kinematics, plan=K.plan, Plan=K.Plan)
+                                   kinematics=mjx.kinematics, Plan=K.Plan,
+                                   plan=functools.partial(K.plan, lean_jacobian=False))
     else:
         opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True, **_OLD),
                 "armature": dict(lean_tendons=False, xfrc=True, **_OLD),
                 "passive": _OLD,
                 "solve": dict(lean_solve=False, lean_jacobian=False),
-                "jacobian": dict(lean_jacobian=False)}[name]
+                "jacobian": dict(lean_jacobian=False),
+                "points": dict(lean_jacobian=True)}[name]
         ns = types.SimpleNamespace(**{k: getattr(K, k) for k in ("fwd_position", "fwd_velocity",
                                                                   "fwd_acceleration",
                                                                   "fwd_actuation", "euler",
-                                                                  "kinematics", "Plan")},
+                                                                  "kinematics", "Plan",
+                                                                  "end_wrenches")},
                                    plan=functools.partial(K.plan, **opts))
     saved = rollout.kinematics
     rollout.kinematics = ns

@@ -2,7 +2,7 @@
 
 The step of ``mjx_rider.rollout`` runs :func:`fwd_position`, :func:`fwd_velocity`,
 :func:`fwd_actuation`, :func:`fwd_acceleration` and :func:`euler`: the same ``mujoco.mjx``
-stages in the same order as ``mjx``'s, with five changes, each checked against ``mjx`` and
+stages in the same order as ``mjx``'s, with six changes, each checked against ``mjx`` and
 native MuJoCo (``tests/test_kinematics.py``):
 
 1. **Body frames computed once per body** (:func:`kinematics`). ``mjx``'s ``smooth.kinematics``
@@ -40,6 +40,17 @@ native MuJoCo (``tests/test_kinematics.py``):
    entry by entry (element-wise over a ``vmap`` batch, no library call); without dof damping
    the Euler step is the plain semi-implicit advance, as in C ``mj_Euler`` (``mjx``
    re-factors the unchanged mass matrix and solves again).
+6. **No tendon Jacobian where nothing needs it** (:func:`path_velocity`, :func:`path_forces`).
+   When the tendons drive only plain motors (change 4) and have no armature, springs, dampers
+   or limits, ``ten_J`` is read twice a step: ``ten_J qvel`` (tendon velocities) and
+   ``ten_J^T f`` (actuator forces). Both follow from the path's sites without forming it: a
+   segment's rate is its unit vector dotted with the difference of its end points' velocities
+   (read off the bodies' ``cvel``), and a tendon's tension acts at each segment's ends as two
+   point forces along it, whose wrenches are summed per body, then over the bodies each dof
+   moves, and dotted with ``cdof``. That is 2 x 3 numbers a segment end instead of ``nv``: for
+   the rider 152 segments x 2 ends x 6 against x 12 dofs, and no (76, 12) ``ten_J`` written and
+   read back. ``d._impl.ten_J`` then keeps the template's zeros (``plan(lean_jacobian=False)``
+   forms it).
 
 :func:`plan` reads the static structure these need from the host ``MjModel``; hinge and slide
 joints only and no mocap bodies (what the rider has): anything else is refused.
@@ -88,10 +99,16 @@ class Plan(NamedTuple):
     dense_solve: bool  # nv <= DENSE_NV, dense mass matrix: the Cholesky written out
     euler_damping: bool  # some dof damping: mjx's euler re-factors M + h D
     point_forces: bool  # no tendon Jacobian: velocities and forces through the path's sites
-    seg_body: np.ndarray  # (nseg, 2) the body of each end
-    seg_tendon: np.ndarray  # (nseg,) the tendon of each segment
-    end_body: np.ndarray  # (nbody, kb) the segment ends (seg * 2 + end) on each body ...
-    end_pad: np.ndarray  # (nbody, kb) ... with weight 0 for padding
+    # the segment ends ("ends"), sorted by the body they lie on (point_forces):
+    end_site: np.ndarray  # (nend,) the site at this end ...
+    end_other: np.ndarray  # (nend,) ... and at the segment's other end
+    end_root: np.ndarray  # (nend,) the root body of the end's body
+    end_sign: np.ndarray  # (nend,) +1 for a segment's end 1, -1 for its end 0
+    end_moving: np.ndarray  # (nend,) 1 where the segment's two ends lie on different bodies
+    end_tendon: np.ndarray  # (nend,) the tendon of the end's segment
+    body_ends: tuple  # per body, (start, stop): its ends are the slice start:stop
+    ten_end: np.ndarray  # (ntendon, 2 kmax) a tendon's ends; padding points at end 0 ...
+    ten_end_pad: np.ndarray  # (ntendon, 2 kmax) ... with weight 0 here
     dof_body: np.ndarray  # (nv, nbody) 1 where the dof moves the body (ancestor mask)
 
 
@@ -130,13 +147,15 @@ def plan(
     lean_passive: bool = True,
     lean_actuation: bool = True,
     lean_solve: bool = True,
-    lean_jacobian: bool = True,
+    lean_jacobian: bool | None = None,
 ) -> Plan:
     """The :class:`Plan` of a host model. ``lean_tendons=False`` / ``skip_armature=False`` /
     ``lean_passive=False`` / ``lean_actuation=False`` / ``lean_solve=False`` /
     ``lean_jacobian=False`` keep ``mjx``'s own tendon stage / armature terms / passive forces /
     actuation / Cholesky and Euler step / the tendon Jacobian ``ten_J`` (the before rows of
-    the benchmarks); ``xfrc=True`` keeps ``mjx``'s accumulation of
+    the benchmarks); ``lean_jacobian=None`` (the default) drops the Jacobian on a CPU backend
+    only (``jax.default_backend()``), where it measured faster, and keeps it on a GPU, where
+    the point-force route measured slower (module docstring, change 6); ``xfrc=True`` keeps ``mjx``'s accumulation of
     ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is rebuilt each step)."""
     armature = bool(np.any(mj.tendon_armature != 0)) or not skip_armature
     sites = mj.ntendon > 0 and bool(np.all(mj.wrap_type == _SITE)) and lean_tendons
@@ -177,6 +196,8 @@ def plan(
     actuation = _plain_tendon_motors(mj) if lean_actuation else None
     # the tendon Jacobian has no reader when the tendons drive nothing but plain motors
     # (no armature, tendon springs, dampers or limits): module docstring, change 6
+    if lean_jacobian is None:
+        lean_jacobian = jax.default_backend() == "cpu"
     points = (
         sites
         and lean_jacobian
@@ -186,16 +207,22 @@ def plan(
         and not np.any(mj.tendon_damping)
         and not np.any(mj.tendon_limited)
     )
+    # every segment end, sorted by its body (stable: segment order within a body)
+    ends = [(b, k, e) for k in range(len(segs)) for e in (0, 1) for b in [body[k, e]]]
+    ends.sort(key=lambda x: x[0])
+    seg_of = np.array([k for _, k, _ in ends], int).reshape(-1)
+    end_of = np.array([e for _, _, e in ends], int).reshape(-1)
     seg_tendon = np.zeros(len(segs), int)
     for t, ids in enumerate(per):
         seg_tendon[first[t] : first[t] + len(ids) - 1] = t
-    ends = [np.flatnonzero(body.ravel() == b) for b in range(mj.nbody)]
-    kb = max((len(e) for e in ends), default=0)
-    end_body = np.zeros((mj.nbody, kb), int)
-    end_pad = np.zeros((mj.nbody, kb))
-    for b, e in enumerate(ends):
-        end_body[b, : len(e)] = e
-        end_pad[b, : len(e)] = 1.0
+    end_body = body[seg_of, end_of] if len(ends) else np.zeros(0, int)
+    bounds = np.searchsorted(end_body, np.arange(mj.nbody + 1))
+    ten_end = np.zeros((len(per), 2 * kmax), int)
+    ten_end_pad = np.zeros((len(per), 2 * kmax))
+    for t in range(len(per)):
+        mine = np.flatnonzero(seg_tendon[seg_of] == t)
+        ten_end[t, : len(mine)] = mine
+        ten_end_pad[t, : len(mine)] = 1.0
     dense = 0 < mj.nv <= DENSE_NV and mj.opt.jacobian != int(mujoco.mjtJacobian.mjJAC_SPARSE)
     eulerdamp = not mj.opt.disableflags & int(mujoco.mjtDisableBit.mjDSBL_EULERDAMP)
     return Plan(
@@ -214,10 +241,15 @@ def plan(
         dense and lean_solve,
         bool(eulerdamp and np.any(mj.dof_damping)) or not lean_solve,
         bool(points),
-        body,
-        seg_tendon,
-        end_body,
-        end_pad,
+        seg_site[seg_of, end_of] if len(ends) else np.zeros(0, int),
+        seg_site[seg_of, 1 - end_of] if len(ends) else np.zeros(0, int),
+        mj.body_rootid[end_body],
+        2.0 * end_of - 1.0,
+        (body[seg_of, 0] != body[seg_of, 1]).astype(float),
+        seg_tendon[seg_of],
+        tuple((int(bounds[b]), int(bounds[b + 1])) for b in range(mj.nbody)),
+        ten_end,
+        ten_end_pad,
         anc.T.copy(),
     )
 
@@ -338,30 +370,51 @@ def _segments(d: mjx.Data, pl: Plan):
     return _to_tendons(length, pl), _to_tendons(moment, pl)
 
 
-def path_velocity(d: mjx.Data, pl: Plan) -> jax.Array:
-    """(ntendon,) tendon velocities without the tendon Jacobian: each segment's rate is its
-    unit vector dotted with the difference of its end points' velocities, read off the bodies'
-    spatial velocities ``cvel`` (``smooth.com_vel`` already run). Equal to ``ten_J qvel``."""
-    p, _, vec = _geometry(d, pl)
-    r = p - d.subtree_com[pl.seg_root]  # (nseg, 2, 3) from the com frame's origin
-    cv = d.cvel[pl.seg_body]  # (nseg, 2, 6): [angular, linear at the origin]
-    v = cv[..., 3:] + jnp.cross(cv[..., :3], r)
-    rate = jnp.sum(vec * (v[:, 1] - v[:, 0]), axis=-1) * pl.seg_moving
-    return _to_tendons(rate, pl)
+def end_wrenches(d: mjx.Data, pl: Plan) -> jax.Array:
+    """(nend, 6) per segment end, in the plan's body order: ``[r x u, u]``, with ``u`` the unit
+    vector from the segment's other end to this one and ``r`` the end's offset from its com
+    frame's origin (``subtree_com`` of its root); zero where the segment's ends share a body.
+
+    ``ten_J^T f`` puts the point force ``f u`` on every end of the tendon's path (``+f vec``
+    on a segment's end 1, ``-f vec`` on its end 0), whose wrench about the origin is
+    ``f [r x u, u]``; and ``[r x u, u] . cvel`` is the end's share of the tendon's rate.
+    Materialised once (an optimisation barrier): :func:`path_velocity` and
+    :func:`path_forces` both read it."""
+    p = d.site_xpos[pl.end_site]
+    dif = p - d.site_xpos[pl.end_other]
+    sq = jnp.sum(dif * dif, axis=-1)
+    pos = sq > 0
+    length = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
+    tiny = length < mujoco.mjMINVAL  # MuJoCo's x axis for a zero-length segment, end 0 to 1
+    u = jnp.where(
+        tiny[:, None],
+        jnp.asarray(pl.end_sign, dif.dtype)[:, None] * jnp.array([1.0, 0.0, 0.0], dif.dtype),
+        dif / jnp.where(tiny, 1.0, length)[:, None],
+    )
+    r = p - d.subtree_com[pl.end_root]
+    g = jnp.concatenate([jnp.cross(r, u), u], axis=-1) * pl.end_moving[:, None]
+    return jax.lax.optimization_barrier(g)
 
 
-def path_forces(d: mjx.Data, pl: Plan, tension: jax.Array) -> jax.Array:
-    """(nv,) ``ten_J^T tension`` without the tendon Jacobian: a tendon's force acts at each
-    segment's ends as two point forces along the segment (``+f vec`` on end 1, ``-f vec`` on
-    end 0); each body's resulting wrench about the com frame's origin is summed (a static
-    gather over the ends on it), then over the bodies each dof moves, and dotted with
-    ``cdof``."""
-    p, _, vec = _geometry(d, pl)
-    r = p - d.subtree_com[pl.seg_root]
-    f1 = (tension[pl.seg_tendon] * pl.seg_moving)[:, None] * vec  # (nseg, 3) on end 1
-    f = jnp.stack([-f1, f1], axis=1)  # (nseg, 2, 3)
-    wrench = jnp.concatenate([jnp.cross(r, f), f], axis=-1).reshape(-1, 6)  # [torque, force]
-    body = jnp.sum(wrench[pl.end_body] * pl.end_pad[..., None], axis=1)  # (nbody, 6)
+def path_velocity(d: mjx.Data, pl: Plan, g: jax.Array) -> jax.Array:
+    """(ntendon,) tendon velocities without the tendon Jacobian: each end's wrench row
+    :func:`end_wrenches` dotted with its body's spatial velocity ``cvel`` (``smooth.com_vel``
+    already run; one static slice of ends per body), summed over the tendon's ends. Equal to
+    ``ten_J qvel``."""
+    rates = [
+        jnp.sum(g[a:b] * d.cvel[body], axis=-1) for body, (a, b) in enumerate(pl.body_ends) if b > a
+    ]
+    rate = jnp.concatenate(rates) if rates else jnp.zeros((0,), g.dtype)
+    return jnp.sum(rate[pl.ten_end] * pl.ten_end_pad, axis=1)
+
+
+def path_forces(d: mjx.Data, pl: Plan, g: jax.Array, tension: jax.Array) -> jax.Array:
+    """(nv,) ``ten_J^T tension`` without the tendon Jacobian: each end's wrench row
+    :func:`end_wrenches` times its tendon's force, summed per body (a static slice of ends
+    each), then over the bodies each dof moves, and dotted with ``cdof``."""
+    f = tension[pl.end_tendon][:, None] * g
+    zero = jnp.zeros((6,), g.dtype)
+    body = jnp.stack([jnp.sum(f[a:b], axis=0) if b > a else zero for a, b in pl.body_ends])
     moved = jnp.sum(pl.dof_body[..., None] * body[None], axis=1)  # (nv, 6)
     return jnp.sum(d.cdof * moved, axis=-1)
 
@@ -422,13 +475,14 @@ def _rowdot(a, b):  # (n, k) x (k,) -> (n,) as a reduction over the minor axis, 
     return jnp.sum(a * b, axis=-1)
 
 
-def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
-    """``mjx.fwd_velocity`` with the changes of the module docstring."""
+def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan, g: jax.Array | None = None) -> mjx.Data:
+    """``mjx.fwd_velocity`` with the changes of the module docstring; ``g``: the step's
+    :func:`end_wrenches` where ``pl.point_forces`` (computed here when not given)."""
     with jax.named_scope("fwd_velocity"):
         with jax.named_scope("com_vel"):
             d = smooth.com_vel(m, d)
         if pl.point_forces:
-            ten_velocity = path_velocity(d, pl)
+            ten_velocity = path_velocity(d, pl, end_wrenches(d, pl) if g is None else g)
         else:
             ten_velocity = _rowdot(d._impl.ten_J, d.qvel)
         if pl.actuation is None:
@@ -451,7 +505,7 @@ def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
         return d
 
 
-def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
+def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan, g: jax.Array | None = None) -> mjx.Data:
     """``mjx.fwd_actuation``; for plain tendon motors (``pl.actuation``) the force is
     ``gain x ctrl`` and ``qfrc_actuator = ten_J^T (gear x force)``, summed element-wise over
     the tendons (no gathered moment matrix, no matrix product)."""
@@ -464,7 +518,7 @@ def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
             jnp.asarray(of >= 0), (m.actuator_gear[:, 0] * force)[np.maximum(of, 0)], 0.0
         )
         if pl.point_forces:
-            qfrc = path_forces(d, pl, per_tendon)
+            qfrc = path_forces(d, pl, end_wrenches(d, pl) if g is None else g, per_tendon)
         else:
             qfrc = jnp.sum(d._impl.ten_J * per_tendon[:, None], axis=0)
         return d.replace(

@@ -144,7 +144,9 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
     st = prog.st
     d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
     d = kinematics.fwd_position(mx, d, prog.plan)  # mjx's, leaner (mjx_rider.kinematics)
-    d = kinematics.fwd_velocity(mx, d, prog.plan)
+    # the segment ends' wrench rows, once a step, where no tendon Jacobian is formed
+    g = kinematics.end_wrenches(d, prog.plan) if prog.plan.point_forces else None
+    d = kinematics.fwd_velocity(mx, d, prog.plan, g)
     sensors = plant.Sensors(
         d.xmat[st.head_body],
         d.ten_length,
@@ -155,7 +157,7 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
     with jax.named_scope("plant"):  # the scopes name the stages in profiles
         ps, po = plant.plant_step(st, prog.constants, p, carry.plant, sensors, ref)
     d = d.replace(ctrl=po.ctrl, qfrc_applied=po.qfrc_applied)
-    d = kinematics.fwd_actuation(mx, d, prog.plan)
+    d = kinematics.fwd_actuation(mx, d, prog.plan, g)
     d = kinematics.fwd_acceleration(mx, d, prog.plan)
     d = d.replace(qacc=d.qacc_smooth)
     d = kinematics.euler(mx, d, prog.plan)

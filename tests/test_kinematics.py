@@ -173,9 +173,11 @@ def test_small_model_exercises_the_cases():
     mo = K.plan(mujoco.MjModel.from_xml_string(MOTORS))
     assert list(mo.actuation) == [0, 2, 1] and not mo.no_passive and mo.euler_damping
     assert mo.point_forces  # joint springs do not read ten_J
-    assert sorted(map(int, mo.end_pad.sum(1))) == sorted(
-        int(n) for n in np.bincount(mo.seg_body.ravel(), minlength=mj.nbody)
-    )  # every segment end is gathered on its body once
+    mmo = mujoco.MjModel.from_xml_string(MOTORS)
+    starts = [a for a, _ in mo.body_ends]
+    assert starts == sorted(starts) and mo.body_ends[-1][1] == 2 * len(mo.seg_site)
+    for b, (a, z) in enumerate(mo.body_ends):  # each body's slice holds exactly its ends
+        assert np.all(mmo.site_bodyid[mo.end_site[a:z]] == b)
     rider = K.plan(M.load().mj)  # every shortcut holds for the rider
     assert rider.site_tendons and rider.no_passive and rider.dense_solve and rider.point_forces
     assert rider.actuation is not None and not rider.euler_damping and not rider.armature
