@@ -155,8 +155,9 @@ def plan(
     actuation / Cholesky and Euler step / the tendon Jacobian ``ten_J`` (the before rows of
     the benchmarks); ``lean_jacobian=None`` (the default) drops the Jacobian on a CPU backend
     only (``jax.default_backend()``), where it measured faster, and keeps it on a GPU, where
-    the point-force route measured slower (module docstring, change 6); ``xfrc=True`` keeps ``mjx``'s accumulation of
-    ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is rebuilt each step)."""
+    the point-force route measured slower (module docstring, change 6); ``xfrc=True`` keeps
+    ``mjx``'s accumulation of ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is
+    rebuilt each step)."""
     armature = bool(np.any(mj.tendon_armature != 0)) or not skip_armature
     sites = mj.ntendon > 0 and bool(np.all(mj.wrap_type == _SITE)) and lean_tendons
     anc = np.zeros((mj.nbody, mj.nv))  # anc[b, j]: dof j moves body b
