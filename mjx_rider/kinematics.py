@@ -49,8 +49,11 @@ native MuJoCo (``tests/test_kinematics.py``):
    point forces along it, whose wrenches are summed per body, then over the bodies each dof
    moves, and dotted with ``cdof``. That is 2 x 3 numbers a segment end instead of ``nv``: for
    the rider 152 segments x 2 ends x 6 against x 12 dofs, and no (76, 12) ``ten_J`` written and
-   read back. ``d._impl.ten_J`` then keeps the template's zeros (``plan(lean_jacobian=False)``
-   forms it).
+   read back. ``d._impl.ten_J`` then keeps the template's zeros. By default the plan takes this
+   route on a CPU backend only: there a step ran 1.5-2x faster; on an H100 at 65,536 worlds it
+   ran 24 % slower (12.6 against 16.5 M world-steps/s: XLA recomputed the site positions in
+   the velocity kernel with the batch axis minor; ``benchmarks/results/gpu_2026-12-23b.md``).
+   ``plan(lean_jacobian=True / False)`` forces either route.
 
 :func:`plan` reads the static structure these need from the host ``MjModel``; hinge and slide
 joints only and no mocap bodies (what the rider has): anything else is refused.

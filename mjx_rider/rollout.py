@@ -26,6 +26,19 @@ trial's head pitch then differed from the float64 CPU rollout by up to 1.84 deg,
 was the same within 1.3 % (16.77 vs 16.55 M world-steps/s at 65,536 worlds;
 ``benchmarks/results/gpu_2026-12-23b.md``). CPUs compute float32 products in full either way.
 
+**Moving origin.** The rider's dynamics do not depend on where the vehicle is (no contacts,
+uniform gravity), but float32 does: the 1.7 g sled travels 250 m, where a float32 coordinate
+resolves 15 um, and every site position, tendon length and the vehicle drive's tracking error
+``q - r`` were differences of such numbers. The carried ``qpos`` therefore holds the vehicle's
+x, y, z relative to the reference position of the current step, and the plant sees a reference
+at the origin; after each step the origin moves on by the reference's step (``Drive.veh_step``,
+differenced on the host in float64). The physics is the same (``tests/test_native.py``,
+``tests/test_vehicle_coupling.py``); what is recorded is unchanged: ``vehicle_error`` is the
+carried offset itself, and ``record_state``'s ``qpos`` adds the reference back. In float32 on a
+CPU, the default sled's head pitch differed from float64 by up to ~20 deg after 5 s with absolute
+coordinates, from two formulations of the same step (``benchmarks/results/gpu_2026-12-23b.md``,
+*Moving origin*).
+
 Divergence is judged on physical quantities (:func:`_status`, ``passive.diverged``): a neck
 joint more than ``passive.DIVERGE_MARGIN`` (0.35 rad, 20 deg) past the angle where its passive
 moment reaches ``M_CAP`` (150 N m: far beyond the passive range of motion, several times the
@@ -123,9 +136,11 @@ class _Program(NamedTuple):
 
 
 def _record(prog: _Program, carry: Carry, po: plant.PlantOutput, ref: plant.Reference):
-    """What one step records (the state at the step's start)."""
+    """What one step records (the state at the step's start; the vehicle's x, y, z are carried
+    relative to ``ref.veh_pos``: module docstring, *Moving origin*)."""
     st, cfg = prog.st, prog.cfg
     act = carry.plant.act
+    offset = carry.qpos[st.q_veh[:3]]
     return (
         po.angles,
         carry.qpos[st.q_t1],
@@ -133,15 +148,19 @@ def _record(prog: _Program, carry: Carry, po: plant.PlantOutput, ref: plant.Refe
         act @ prog.group_mean,
         prog.side_mask @ act,
         po.tension,
-        carry.qpos if cfg.record_state else carry.qpos[:0],
+        carry.qpos.at[st.q_veh[:3]].add(ref.veh_pos[:3]) if cfg.record_state else carry.qpos[:0],
         act if cfg.record_state else act[:0],
-        jnp.linalg.norm(carry.qpos[st.q_veh[:3]] - ref.veh_pos[:3]),
+        jnp.linalg.norm(offset),
     )
 
 
-def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
-    """One Euler step of the rider; a world that fails is frozen at its last good state."""
+def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_step):
+    """One Euler step of the rider; a world that fails is frozen at its last good state.
+    ``carry.qpos`` holds the vehicle's x, y, z relative to ``ref.veh_pos`` (the moving origin);
+    ``veh_step`` moves the origin to the next step's reference."""
     st = prog.st
+    here = ref  # the reference as the plant sees it: the vehicle's x, y, z at the origin
+    ref = ref._replace(veh_pos=ref.veh_pos.at[:3].set(0.0))
     d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
     d = kinematics.fwd_position(mx, d, prog.plan)  # mjx's, leaner (mjx_rider.kinematics)
     # the segment ends' wrench rows, once a step, where no tendon Jacobian is formed
@@ -171,8 +190,9 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference):
             return jax.tree_util.tree_map(lambda a, b: jnp.where(bad, b, a), new, old)
 
         qpos, qvel, ps = keep((d.qpos, d.qvel, ps), (carry.qpos, carry.qvel, carry.plant))
+        qpos = qpos.at[st.q_veh[:3]].add(-veh_step)  # relative to the next step's reference
     with jax.named_scope("record"):
-        rec = _record(prog, carry, po, ref)
+        rec = _record(prog, carry, po, here)
     return Carry(qpos, qvel, ps, status, fail, carry.step + 1), rec
 
 
@@ -180,7 +200,8 @@ def _initial(prog: _Program, mx, p, drive: Drive):
     """(the template mjx.Data, the initial carry): vehicle on its path, T1 at its start."""
     st = prog.st
     dtype = drive.veh_pos.dtype
-    q0 = jnp.asarray(prog.qpos0, dtype).at[st.q_veh].set(drive.veh_pos[0])
+    # the vehicle's x, y, z relative to the first reference (the moving origin): zero
+    q0 = jnp.asarray(prog.qpos0, dtype).at[st.q_veh].set(drive.veh_pos[0].at[:3].set(0.0))
     v0 = jnp.zeros(prog.nv, dtype).at[st.v_veh].set(drive.veh_vel[0])
     q0 = q0.at[st.q_t1].set(drive.t1_drive * drive.t1_pos[0])
     d0 = mjx.make_data(mx).replace(qpos=q0, qvel=v0)
@@ -207,12 +228,12 @@ def _traced_rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive)
     mx = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)  # the head wears p's helmet
     d0, carry = _initial(prog, mx, p, drive)
     nrec = drive.veh_pos.shape[0] // ne
-    ref = (drive.veh_pos, drive.veh_vel, drive.veh_acc, drive.t1_pos, drive.t1_vel)
+    ref = (drive.veh_pos, drive.veh_vel, drive.veh_acc, drive.t1_pos, drive.t1_vel, drive.veh_step)
     ref = jax.tree_util.tree_map(lambda x: x[: nrec * ne].reshape((nrec, ne) + x.shape[1:]), ref)
 
     def block(carry, ref_blk):
         def inner(c, r):
-            return _step(prog, mx, d0, p, c, plant.Reference(*r, drive.t1_drive))
+            return _step(prog, mx, d0, p, c, plant.Reference(*r[:5], drive.t1_drive), r[5])
 
         carry, recs = jax.lax.scan(inner, carry, ref_blk)
         return carry, jax.tree_util.tree_map(lambda x: x[0], recs)

@@ -51,6 +51,10 @@ class Drive(NamedTuple):
     t1_pos: jnp.ndarray  # (T, 2) prescribed torso pitch, roll (rad) when t1_drive = 1
     t1_vel: jnp.ndarray  # (T, 2)
     t1_drive: jnp.ndarray  # () 0: restraint springs hold T1; 1: T1 rotation is prescribed
+    # (T, 3) veh_pos[n + 1] - veh_pos[n] of x, y, z (m; 0 in the last row), differenced on the
+    # host in float64: the rollout's origin moves with the reference by these steps
+    # (mjx_rider.rollout, *Moving origin*), so no float32 world coordinate grows with the path
+    veh_step: jnp.ndarray
 
 
 @dataclass(frozen=True)
@@ -83,6 +87,7 @@ class Scenario:
             jnp.asarray(t1p),
             jnp.asarray(t1v),
             jnp.asarray(float(self.t1_drive)),
+            jnp.asarray(np.diff(self.veh_pos[:, :3], axis=0, append=self.veh_pos[-1:, :3])),
         )
 
     @property

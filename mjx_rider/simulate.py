@@ -48,6 +48,11 @@ PHASE_KEYS = (
 )
 
 
+# one compiled program for every window of a run (the whole event, each phase): eager, the
+# summary's ~100 small operations cost ~0.5 s a window on a 2-core CPU
+_summary = jax.jit(metrics.summary)
+
+
 def run_metrics(
     t: np.ndarray, out: rollout.Outputs, scenario: sc.Scenario, status, fail_step, cols: dict
 ) -> dict:
@@ -58,13 +63,13 @@ def run_metrics(
         "status": rollout.STATUS[int(status)],
         "fail_time_s": float(scenario.t[int(fail_step)]) if int(fail_step) >= 0 else None,
     }
-    s.update(metrics.nested(metrics.summary(o, metrics.window(o, 0.0, t0), t_offset=t0)))
+    s.update(metrics.nested(_summary(o, metrics.window(o, 0.0, t0), t_offset=t0)))
     phases = []
     for a, b, label in scenario.phases:
         w = metrics.window(o, a, t0) * (o.t + t0 < b - metrics.T_TOL)
         if float(jnp.sum(w)) < 2:
             continue
-        ph = metrics.nested(metrics.summary(o, w, t_offset=t0))
+        ph = metrics.nested(_summary(o, w, t_offset=t0))
         phases.append({"label": label, "start_s": a, "end_s": b, **{k: ph[k] for k in PHASE_KEYS}})
     s["phases"] = phases
     ev = t >= -metrics.T_TOL
