@@ -33,7 +33,8 @@ resolves 15 um, and every site position, tendon length and the vehicle drive's t
 x, y, z relative to the reference position of the current step, and the plant sees a reference
 at the origin; after each step the origin moves on by the reference's step (``Drive.veh_step``,
 differenced on the host in float64). The physics is the same (``tests/test_native.py``,
-``tests/test_vehicle_coupling.py``); what is recorded is unchanged: ``vehicle_error`` is the
+``tests/test_vehicle_coupling.py``; ``tests/test_moving_origin.py``: a path 10 km away gives
+the same float32 rollout); what is recorded is unchanged: ``vehicle_error`` is the
 carried offset itself, and ``record_state``'s ``qpos`` adds the reference back. In float32 on a
 CPU, the default sled's head pitch differed from float64 by up to ~20 deg after 5 s with absolute
 coordinates, from two formulations of the same step (``benchmarks/results/gpu_2026-12-23b.md``,
