@@ -220,6 +220,7 @@ def plan(
     for t, ids in enumerate(per):
         seg_tendon[first[t] : first[t] + len(ids) - 1] = t
     end_body = body[seg_of, end_of] if len(ends) else np.zeros(0, int)
+    seg_moving = (body[:, 0] != body[:, 1]).astype(float)
     bounds = np.searchsorted(end_body, np.arange(mj.nbody + 1))
     ten_end = np.zeros((len(per), 2 * kmax), int)
     ten_end_pad = np.zeros((len(per), 2 * kmax))
@@ -235,7 +236,7 @@ def plan(
         seg_site,
         anc[body],
         mj.body_rootid[body],
-        (body[:, 0] != body[:, 1]).astype(float),
+        seg_moving,
         ten_seg,
         ten_pad,
         np.asarray(mj.wrap_objid if sites else [], int),
@@ -249,7 +250,7 @@ def plan(
         seg_site[seg_of, 1 - end_of] if len(ends) else np.zeros(0, int),
         mj.body_rootid[end_body],
         2.0 * end_of - 1.0,
-        (body[seg_of, 0] != body[seg_of, 1]).astype(float),
+        seg_moving[seg_of],
         seg_tendon[seg_of],
         tuple((int(bounds[b]), int(bounds[b + 1])) for b in range(mj.nbody)),
         ten_end,
@@ -338,20 +339,24 @@ def _dot3(a, b):  # (..., 3) x (nv, 3) -> (..., nv), as three fused products
     return sum(a[..., k, None] * b[:, k] for k in range(3))
 
 
+def _length_and_unit(dif, zero_dir):
+    """(length (n,), unit vector (n, 3)) of the vectors ``dif`` (n, 3), with a gradient safe at
+    zero; where the length is below ``mjMINVAL`` the unit vector is ``zero_dir`` (MuJoCo's
+    rule: the x axis for a zero-length segment, from its end 0 to its end 1)."""
+    sq = jnp.sum(dif * dif, axis=-1)
+    pos = sq > 0
+    length = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)  # safe gradient at 0
+    tiny = length < mujoco.mjMINVAL
+    unit = jnp.where(tiny[:, None], zero_dir, dif / jnp.where(tiny, 1.0, length)[:, None])
+    return length, unit
+
+
 def _geometry(d: mjx.Data, pl: Plan):
     """Per segment: its end points (nseg, 2, 3), length (nseg,) and unit vector (nseg, 3),
     from end 0 to end 1 (MuJoCo's rule for a zero-length segment)."""
     p = d.site_xpos[pl.seg_site]  # (nseg, 2, 3)
     dif = p[:, 1] - p[:, 0]
-    sq = jnp.sum(dif * dif, axis=-1)
-    pos = sq > 0
-    length = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)  # safe gradient at 0
-    tiny = length < mujoco.mjMINVAL
-    vec = jnp.where(
-        tiny[:, None],
-        jnp.array([1.0, 0.0, 0.0], dif.dtype),
-        dif / jnp.where(tiny, 1.0, length)[:, None],
-    )
+    length, vec = _length_and_unit(dif, jnp.array([1.0, 0.0, 0.0], dif.dtype))
     return p, length, vec
 
 
@@ -386,15 +391,8 @@ def end_wrenches(d: mjx.Data, pl: Plan) -> jax.Array:
     :func:`path_forces` both read it."""
     p = d.site_xpos[pl.end_site]
     dif = p - d.site_xpos[pl.end_other]
-    sq = jnp.sum(dif * dif, axis=-1)
-    pos = sq > 0
-    length = jnp.where(pos, jnp.sqrt(jnp.where(pos, sq, 1.0)), 0.0)
-    tiny = length < mujoco.mjMINVAL  # MuJoCo's x axis for a zero-length segment, end 0 to 1
-    u = jnp.where(
-        tiny[:, None],
-        jnp.asarray(pl.end_sign, dif.dtype)[:, None] * jnp.array([1.0, 0.0, 0.0], dif.dtype),
-        dif / jnp.where(tiny, 1.0, length)[:, None],
-    )
+    x_axis = jnp.array([1.0, 0.0, 0.0], dif.dtype)  # +x at a segment's end 1, -x at end 0
+    _, u = _length_and_unit(dif, jnp.asarray(pl.end_sign, dif.dtype)[:, None] * x_axis)
     r = p - d.subtree_com[pl.end_root]
     g = jnp.concatenate([jnp.cross(r, u), u], axis=-1) * pl.end_moving[:, None]
     return jax.lax.optimization_barrier(g)
