@@ -305,7 +305,10 @@ def braking(
         f"inverted braking sled: {decel_g} g deceleration for {duration} s "
         f"(ramps {ramp * 1e3:.0f} ms)",
     )
-    phases = ((0.0, duration, f"braking {decel_g:g} g"), (duration, duration + tail, "at rest"))
+    # the braking phase is the plateau: its last ``steady`` s (metrics.summary, the validation's
+    # smoothness rows) must not hold the release ramp (duration - ramp .. duration), whose
+    # response is a transient, not a steady phase; the ramp belongs to no phase
+    phases = ((0.0, duration - ramp, f"braking {decel_g:g} g"), (duration, duration + tail, "at rest"))
     return replace(s, phases=_clip_phases(phases, float(t[-1])))
 
 

@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import json
 
+import numpy as np
 import pytest
 
 from mjx_rider.validation import default_nbdl_dir
@@ -154,3 +155,21 @@ def test_nbdl_onset_row_flags_a_head_that_starts_bent():
     assert bent.passed is False and bent.rating == "every run in range (1/2)"
     assert bent.value == "4.2 (0.2..8.3)" and bent.target == "-5 .. 5"
     assert onset_row({"a": run(0.2), "b": run(-4.9)}).passed is True
+
+
+@pytest.mark.parametrize("name", ["sled", "circle", "braking_0.2g", "braking_0.4g"])
+def test_steady_windows_hold_a_constant_input(name):
+    """The smoothness rows rate the last 0.5 s of each phase as steady: the prescribed
+    acceleration (its magnitude: the circle's vector turns) must not change there. The braking
+    sleds' release ramp (the last 50 ms of the braking) once sat inside the braking phase, so its
+    transient was rated as a 0.058 ripple."""
+    from mjx_rider import scenarios as sc
+    from mjx_rider.validation import cases
+
+    s = sc.get(name, 0.001)
+    windows = cases.steady_windows(s)
+    assert len(windows) >= 2
+    for a, b, label in windows:
+        sel = (s.t >= max(a, b - 0.5) - 1e-9) & (s.t < b - 1e-9)  # what ripple() rates
+        acc = np.linalg.norm(s.veh_acc[sel, :3], axis=1)
+        assert np.ptp(acc) < 1e-9, (name, label, a, b, np.ptp(acc))
