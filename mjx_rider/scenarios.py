@@ -308,7 +308,10 @@ def braking(
     # the braking phase is the plateau: its last ``steady`` s (metrics.summary, the validation's
     # smoothness rows) must not hold the release ramp (duration - ramp .. duration), whose
     # response is a transient, not a steady phase; the ramp belongs to no phase
-    phases = ((0.0, duration - ramp, f"braking {decel_g:g} g"), (duration, duration + tail, "at rest"))
+    phases = (
+        (0.0, duration - ramp, f"braking {decel_g:g} g"),
+        (duration, duration + tail, "at rest"),
+    )
     return replace(s, phases=_clip_phases(phases, float(t[-1])))
 
 
