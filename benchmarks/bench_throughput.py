@@ -131,7 +131,7 @@ def variant(name: str):
 
     if name == "nochin":
         saved_force = chin_contact.generalised_force
-        chin_contact.generalised_force = lambda ch, q, v, *a, **k: (jnp.zeros_like(v), 0.0, 0.0)
+        chin_contact.generalised_force = lambda f, v, *a, **k: (jnp.zeros_like(v), 0.0, 0.0)
         try:
             yield
         finally:

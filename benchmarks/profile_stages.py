@@ -75,8 +75,8 @@ def stage_step(level: int, prog, mx, d0, p):
             d = K.fwd_velocity(mx, d, prog.plan)
             outs = [d.ten_length, d.qfrc_bias]
         if level >= 4:
-            sensors = plant.Sensors(d.xmat[st.head_body], d.ten_length,
-                                    d._impl.ten_velocity, carry.qpos, carry.qvel)
+            sensors = plant.read_sensors(st, d, d.ten_length, d._impl.ten_velocity,
+                                         carry.qpos, carry.qvel)
             ps, po = plant.plant_step(st, prog.constants, p, carry.plant, sensors, ref)
             outs = [po.ctrl, po.qfrc_applied]
             carry = carry._replace(plant=ps)

@@ -25,21 +25,24 @@ which the NBDL fit sets within its bounds). The normal force is Hunt-Crossley's,
 ``F = k pen^1.5 (1 + 1.5 alpha pen_dot)``, ``pen = gap - d``, kept >= 0, with
 ``k = RiderParams.chin_stiffness`` (N/m^1.5; 0 = no contact) and ``alpha`` fixed
 (:data:`ALPHA`). It pushes the chin out along the normal: the generalised force on the neck's
-joints is ``F grad_q d`` (``d`` depends only on the joints between the torso and the head).
-``F`` and its first derivative are 0 at first touch, so the force is C1 and gradients through it
-stay finite. No friction: the chin may slide on the chest.
+joints is ``F grad_q d``. ``F`` and its first derivative are 0 at first touch, so the force is
+C1 and gradients through it stay finite. No friction: the chin may slide on the chest.
 
-The chain from the torso to the head is read from the MJCF (bodies, hinge axes and anchors,
-MuJoCo's composition rule of ``mj_kinematics``) and evaluated in JAX on the neck's six angles
-alone; ``tests/test_chin_contact.py`` checks the distance against MuJoCo's own site positions
-and the generalised force against ``mj_jac``.
+Where it is evaluated: on the step's own forward kinematics (:class:`Frames`: the four sites'
+world positions, the torso's orientation, the neck hinges' world anchors and axes; the
+rollout's ``fwd_position`` has them all), so no chain is composed twice. ``d`` depends only on
+the hinges between the torso and the head (checked when the model is read: they must be exactly
+the neck's dofs), and a hinge ``j`` moves the chin point ``c`` at ``axis_j x (c - anchor_j)``
+per radian, so ``grad_q d`` is the chest normal times those columns: MuJoCo's point Jacobian of
+the chin on the neck dofs, in closed form. ``tests/test_chin_contact.py`` checks the height
+against central differences of MuJoCo's own kinematics and the gradient and the generalised
+force against ``mj_jac``.
 """
 
 from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax
 import jax.numpy as jnp
 import mujoco
 import numpy as np
@@ -50,102 +53,103 @@ CHIN_SITES = ("Geniohyoid_R_p1", "Geniohyoid_L_p1")  # on the head (mandible)
 STERNUM_SITES = ("Sterno_hyoid_R_p1", "Sterno_hyoid_L_p1")  # on the torso (manubrium)
 
 
-class Chain(NamedTuple):
-    """The bodies from the torso (exclusive) to the head, as NumPy constants."""
+class Contact(NamedTuple):
+    """The contact's static structure (NumPy: indices and constants of the program)."""
 
-    body_pos: tuple  # per body: (3,) offset in its parent's frame
-    body_rot: tuple  # per body: (3, 3) rotation in its parent's frame
-    joints: tuple  # per body: tuple of (index into the angle vector, axis (3,), anchor (3,))
-    chin: np.ndarray  # (3,) the chin point in the head frame
-    sternum: np.ndarray  # (3,) a point of the chest plane in the torso frame
+    chin_sites: np.ndarray  # (2,) site ids on the head; the chin point is their midpoint
+    sternum_sites: np.ndarray  # (2,) site ids on the torso; the plane passes their midpoint
+    torso_body: int
     normal: np.ndarray  # (3,) the chest plane's unit normal in the torso frame (outward)
-    qadr: np.ndarray  # (n,) qpos address of each angle, in the order of the angle vector
-    qpos0: np.ndarray  # (n,) the angles' reference (MuJoCo measures hinges from it)
+    joints: np.ndarray  # (n,) joint ids of the hinges from the torso to the head, angle order
 
 
-def _site(mj: mujoco.MjModel, name: str):
+class Frames(NamedTuple):
+    """What the contact reads from a step's forward kinematics (world frame)."""
+
+    chin: jnp.ndarray  # (3,) the chin point
+    sternum: jnp.ndarray  # (3,) the chest plane's point
+    normal: jnp.ndarray  # (3,) its unit normal
+    anchors: jnp.ndarray  # (n, 3) the neck hinges' anchors
+    axes: jnp.ndarray  # (n, 3) their unit axes
+
+
+def _site(mj: mujoco.MjModel, name: str) -> tuple[int, int]:
     sid = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_SITE, name)
     if sid < 0:
         raise ValueError(f"the model has no site {name!r} (needed by the chin-chest contact)")
-    return int(mj.site_bodyid[sid]), np.array(mj.site_pos[sid], float)
+    return sid, int(mj.site_bodyid[sid])
 
 
-def _midpoint(mj, names):
-    (b0, p0), (b1, p1) = (_site(mj, n) for n in names)
+def _pair(mj, names) -> tuple[np.ndarray, int]:
+    (s0, b0), (s1, b1) = (_site(mj, n) for n in names)
     if b0 != b1:
         raise ValueError(f"sites {names} are on different bodies")
-    return b0, 0.5 * (p0 + p1)
+    return np.array([s0, s1]), b0
 
 
-def chain(mj: mujoco.MjModel, angle_dofs: tuple[str, ...]) -> Chain:
-    """The torso-to-head chain of ``mj`` whose hinges are exactly the joints ``angle_dofs``
-    (the neck's dofs: their order is the order of the angle vector)."""
-    head, chin = _midpoint(mj, CHIN_SITES)
-    torso, sternum = _midpoint(mj, STERNUM_SITES)
-    bodies = []
-    b = head
+def contact(mj: mujoco.MjModel, angle_dofs: tuple[str, ...]) -> Contact:
+    """The contact of ``mj``, whose hinges between the torso (the sternum sites' body) and the
+    head (the chin sites' body) must be exactly the joints ``angle_dofs`` (the neck's dofs:
+    their order is the order of the gradient)."""
+    chin, head = _pair(mj, CHIN_SITES)
+    sternum, torso = _pair(mj, STERNUM_SITES)
+    on_chain, b = set(), head
     while b != torso:
         if b == 0:
             raise ValueError("the chin's body does not descend from the sternum's")
-        bodies.append(b)
-        b = int(mj.body_parentid[b])
-    bodies.reverse()
-    index = {name: k for k, name in enumerate(angle_dofs)}
-    pos, rot, joints, seen = [], [], [], set()
-    for b in bodies:
-        pos.append(np.array(mj.body_pos[b], float))
-        r = np.zeros(9)
-        mujoco.mju_quat2Mat(r, mj.body_quat[b])
-        rot.append(r.reshape(3, 3))
-        js = []
         for j in range(mj.body_jntadr[b], mj.body_jntadr[b] + mj.body_jntnum[b]):
             name = mujoco.mj_id2name(mj, mujoco.mjtObj.mjOBJ_JOINT, j)
-            if mj.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or name not in index:
+            if mj.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE or name not in angle_dofs:
                 raise ValueError(f"joint {name!r} between torso and head is not a neck hinge")
-            js.append((index[name], np.array(mj.jnt_axis[j], float), np.array(mj.jnt_pos[j])))
-            seen.add(name)
-        joints.append(tuple(js))
-    if seen != set(angle_dofs):
-        raise ValueError(f"neck dofs {sorted(set(angle_dofs) - seen)} are not on the chain")
-    ids = [mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n) for n in angle_dofs]
-    qadr = np.array([mj.jnt_qposadr[j] for j in ids])
+            on_chain.add(name)
+        b = int(mj.body_parentid[b])
+    if on_chain != set(angle_dofs):
+        raise ValueError(f"neck dofs {sorted(set(angle_dofs) - on_chain)} are not on the chain")
+    joints = np.array([mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, n) for n in angle_dofs])
     e = np.deg2rad(NORMAL_ELEVATION_DEG)
-    normal = np.array([np.cos(e), 0.0, np.sin(e)])
-    return Chain(
-        tuple(pos), tuple(rot), tuple(joints), chin, sternum, normal, qadr, mj.qpos0[qadr].copy()
+    return Contact(chin, sternum, torso, np.array([np.cos(e), 0.0, np.sin(e)]), joints)
+
+
+def frames(c: Contact, site_xpos, xmat, xanchor, xaxis) -> Frames:
+    """:class:`Frames` from a forward kinematics' arrays (MJX's ``Data`` or MuJoCo's
+    ``MjData``: ``xmat`` as (nbody, 3, 3) or (nbody, 9))."""
+    site_xpos = jnp.asarray(site_xpos)
+    rot = jnp.reshape(jnp.asarray(xmat)[c.torso_body], (3, 3))
+    return Frames(
+        0.5 * (site_xpos[c.chin_sites[0]] + site_xpos[c.chin_sites[1]]),
+        0.5 * (site_xpos[c.sternum_sites[0]] + site_xpos[c.sternum_sites[1]]),
+        rot @ jnp.asarray(c.normal),
+        jnp.asarray(xanchor)[c.joints],
+        jnp.asarray(xaxis)[c.joints],
     )
 
 
-def _axis_angle(axis: np.ndarray, a):
-    """Rotation matrix of angle ``a`` about the unit ``axis`` (Rodrigues)."""
-    k = jnp.asarray(axis / np.linalg.norm(axis))
-    kx = jnp.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
-    return jnp.eye(3) + jnp.sin(a) * kx + (1.0 - jnp.cos(a)) * (kx @ kx)
-
-
-def chin_in_torso(ch: Chain, angles):
-    """The chin point in the torso frame for the neck angles (rad, ``ch``'s order, as qpos)."""
-    a = angles - ch.qpos0
-    p, r = jnp.zeros(3), jnp.eye(3)
-    for pos, rot, joints in zip(ch.body_pos, ch.body_rot, ch.joints):
-        p, r = p + r @ pos, r @ rot
-        for k, axis, anchor in joints:  # mj_kinematics: rotate about the anchor, in order
-            x = p + r @ anchor
-            r = r @ _axis_angle(axis, a[k])
-            p = x - r @ anchor
-    return p + r @ ch.chin
-
-
-def distance(ch: Chain, angles):
+def distance(f: Frames):
     """Height (m) of the chin point above the chest plane (negative: behind it)."""
-    return jnp.asarray(ch.normal) @ (chin_in_torso(ch, angles) - ch.sternum)
+    return f.normal @ (f.chin - f.sternum)
 
 
-def generalised_force(ch: Chain, angles, rates, gap, stiffness, alpha: float = ALPHA):
-    """(generalised force on the angles (n,), normal force F (N), distance d (m)) of the
-    contact: ``F grad d``, ``F = k pen^1.5 (1 + 1.5 alpha pen_dot)`` >= 0."""
-    d, grad = jax.value_and_grad(lambda a: distance(ch, a))(angles)
+def gradient(f: Frames):
+    """(n,) d(height) / d(neck angle) (m/rad): the normal times each hinge's point velocity
+    ``axis x (chin - anchor)``; the plane is on the torso, which the neck's hinges do not move."""
+    return jnp.cross(f.axes, f.chin - f.anchors) @ f.normal
+
+
+def generalised_force(f: Frames, rates, gap, stiffness, alpha: float = ALPHA):
+    """(generalised force on the neck angles (n,), normal force F (N), height d (m)) of the
+    contact: ``F grad d``, ``F = k pen^1.5 (1 + 1.5 alpha pen_dot)`` >= 0; ``rates``: the
+    neck angles' rates (rad/s)."""
+    d, grad = distance(f), gradient(f)
     pen = jnp.maximum(gap - d, 0.0)
     pen_rate = -(grad @ rates)
-    f = stiffness * pen**1.5 * jnp.maximum(1.0 + 1.5 * alpha * pen_rate, 0.0)
-    return f * grad, f, d
+    force = stiffness * pen**1.5 * jnp.maximum(1.0 + 1.5 * alpha * pen_rate, 0.0)
+    return force * grad, force, d
+
+
+def height_native(mj: mujoco.MjModel, c: Contact, qpos: np.ndarray, data=None) -> float:
+    """The chin's height (m) at ``qpos`` from MuJoCo's own ``mj_kinematics`` (host side: for
+    reports on recorded states)."""
+    d = mujoco.MjData(mj) if data is None else data
+    d.qpos[:] = qpos
+    mujoco.mj_kinematics(mj, d)
+    return float(distance(frames(c, d.site_xpos, d.xmat, d.xanchor, d.xaxis)))

@@ -71,7 +71,7 @@ class Structure(NamedTuple):
     gravity: np.ndarray  # (4,) acceleration compensated on the vehicle's x, y, z, yaw joints
     head_body: int
     head: helmet.HeadFrame  # the head's mass properties and neutral geometry (helmet parameters)
-    chin: chin_contact.Chain  # torso-to-head chain of the chin-chest contact (neck_dofs order)
+    chin: chin_contact.Contact  # the chin-chest contact's sites and hinges (neck_dofs order)
     dt: float
 
 
@@ -101,7 +101,7 @@ def structure(model: RiderModel) -> Structure:
         gravity=np.array([0.0, 0.0, -float(model.mj.opt.gravity[2]), 0.0]),
         head_body=int(model.head_body),
         head=helmet.head_frame(model.mj, model.head_body),
-        chin=chin_contact.chain(model.mj, tuple(model.neck_dofs)),
+        chin=chin_contact.contact(model.mj, tuple(model.neck_dofs)),
         dt=model.dt,
     )
 
@@ -160,16 +160,24 @@ def carried_inertia(st: Structure, p: RiderParams):
     return veh, st.t1_inertia + di[1:]
 
 
-def passive_forces(st: Structure, pc: PlantConstants, p: RiderParams, qpos, qvel, ref: Reference):
-    """Generalised forces applied in JAX: neck passive and chin-chest contact, torso
-    restraint, vehicle drive."""
+def passive_forces(
+    st: Structure,
+    pc: PlantConstants,
+    p: RiderParams,
+    qpos,
+    qvel,
+    ref: Reference,
+    chin: chin_contact.Frames,
+):
+    """Generalised forces applied in JAX: neck passive and chin-chest contact (on the step's
+    kinematics, ``chin``), torso restraint, vehicle drive."""
     veh_mass, t1_inertia = carried_inertia(st, p)
     qf = jnp.zeros_like(qvel)
     # neck: nonlinear lumped-joint moment-angle curves + tone + bias + damping (mjx_rider.passive)
     qn, vn = qpos[st.q_neck], qvel[st.v_neck]
     tau = passive.passive_torque(qn, vn, neck_passive(st, p))
     # the chin against the chest at large flexion (mjx_rider.chin_contact; 0 with stiffness 0)
-    tau = tau + chin_contact.generalised_force(st.chin, qn, vn, p.chin_gap, p.chin_stiffness)[0]
+    tau = tau + chin_contact.generalised_force(chin, vn, p.chin_gap, p.chin_stiffness)[0]
     qf = qf.at[st.v_neck].set(tau)
     # torso: restraint springs to upright, or tracking of the prescribed T1 rotation
     t1_drive = ref.t1_drive
@@ -198,6 +206,21 @@ class Sensors(NamedTuple):
     ten_velocity: jax.Array  # (ntendon,) m/s, + = lengthening
     qpos: jax.Array
     qvel: jax.Array
+    chin: chin_contact.Frames  # the chin-chest contact's points, normal and neck hinges
+
+
+def read_sensors(st: Structure, kin, ten_length, ten_velocity, qpos, qvel) -> Sensors:
+    """:class:`Sensors` at a state whose forward kinematics is ``kin``: MJX's ``Data`` or
+    MuJoCo's ``MjData`` (``xmat``, ``site_xpos``, ``xanchor``, ``xaxis``), so that the rollout
+    and the native-MuJoCo oracle read the very same quantities."""
+    return Sensors(
+        jnp.reshape(jnp.asarray(kin.xmat)[st.head_body], (3, 3)),
+        jnp.asarray(ten_length),
+        jnp.asarray(ten_velocity),
+        jnp.asarray(qpos),
+        jnp.asarray(qvel),
+        chin_contact.frames(st.chin, kin.site_xpos, kin.xmat, kin.xanchor, kin.xaxis),
+    )
 
 
 class PlantState(NamedTuple):
@@ -236,7 +259,7 @@ def plant_step(
         pc.hill._replace(vmax=p.muscle_vmax, fvmax=p.muscle_fvmax),
     )
     act = muscle.activation_step(state.act, exc, st.dt, p.tau_act, p.tau_deact)
-    qf = passive_forces(st, pc, p, sensors.qpos, sensors.qvel, ref)
+    qf = passive_forces(st, pc, p, sensors.qpos, sensors.qvel, ref, sensors.chin)
     return PlantState(act, cstate), PlantOutput(-tension, qf, ang, tension)
 
 

@@ -167,8 +167,9 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
     # the segment ends' wrench rows, once a step, where no tendon Jacobian is formed
     g = kinematics.end_wrenches(d, prog.plan) if prog.plan.point_forces else None
     d = kinematics.fwd_velocity(mx, d, prog.plan, g)
-    sensors = plant.Sensors(
-        d.xmat[st.head_body],
+    sensors = plant.read_sensors(
+        st,
+        d,
         d.ten_length,
         d._impl.ten_velocity,  # mjx 3.17: public access deprecated
         carry.qpos,

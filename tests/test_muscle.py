@@ -117,8 +117,11 @@ def test_plant_muscles_use_the_params_vmax_and_fvmax():
     p = rp.default_params(muscle_vmax=vmax, muscle_fvmax=fvmax, feedback=0.0)
     act = rng.uniform(0.0, 1.0, n)
     state = plant.plant_init(st, p, jnp.zeros(3), 2, jnp.float64)._replace(act=jnp.asarray(act))
-    sens = plant.Sensors(jnp.eye(3), jnp.asarray(ten_len), jnp.asarray(ten_vel),
-                         jnp.asarray(model.mj.qpos0), jnp.zeros(model.mj.nv))
+    import mujoco
+
+    kin = mujoco.MjData(model.mj)  # the neutral pose: the chin is off the chest
+    mujoco.mj_kinematics(model.mj, kin)
+    sens = plant.read_sensors(st, kin, ten_len, ten_vel, model.mj.qpos0, np.zeros(model.mj.nv))
     ref = plant.Reference(jnp.zeros(4), jnp.zeros(4), jnp.zeros(4), jnp.zeros(2), jnp.zeros(2),
                           jnp.asarray(0.0))
     step = jax.jit(lambda p, s: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))

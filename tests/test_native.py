@@ -101,9 +101,7 @@ def native_rollout(model, cfg, p, scen: sc.Scenario):
     head, t1 = [], []
     for k in range(scen.steps):
         mujoco.mj_forward(m, d)  # xmat, ten_length, ten_velocity of the current (qpos, qvel)
-        sens = plant.Sensors(jnp.asarray(d.xmat[model.head_body].reshape(3, 3)),
-                             jnp.asarray(d.ten_length), jnp.asarray(d.ten_velocity),
-                             jnp.asarray(d.qpos), jnp.asarray(d.qvel))
+        sens = plant.read_sensors(st, d, d.ten_length, d.ten_velocity, d.qpos, d.qvel)
         ref = plant.Reference(*(jnp.asarray(r[k]) for r in ref_all), t1_drv)
         state, out = step(p, state, sens, ref)
         head.append(np.asarray(out.angles))

@@ -90,13 +90,7 @@ def _native(model, p, scen):
         seat.append(d.site("seat").xpos.copy())
         torso.append(d.body("torso").xmat.reshape(3, 3).copy())
         qpos.append(d.qpos.copy())
-        sens = plant.Sensors(
-            jnp.asarray(d.xmat[model.head_body].reshape(3, 3)),
-            jnp.asarray(d.ten_length),
-            jnp.asarray(d.ten_velocity),
-            jnp.asarray(d.qpos),
-            jnp.asarray(d.qvel),
-        )
+        sens = plant.read_sensors(st, d, d.ten_length, d.ten_velocity, d.qpos, d.qvel)
         state, out = step(
             p, state, sens, plant.Reference(*(jnp.asarray(r[k]) for r in refs), t1_drv)
         )

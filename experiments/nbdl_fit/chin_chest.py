@@ -23,6 +23,7 @@ import jax
 jax.config.update("jax_enable_x64", True)
 
 import jax.numpy as jnp  # noqa: E402
+import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjx_rider import chin_contact as cc  # noqa: E402
@@ -34,7 +35,7 @@ from mjx_rider.model import load  # noqa: E402
 WINDOW_S = 0.3  # after onset: the NBDL records' length
 
 
-def measure(model, chain, scenario, p):
+def measure(model, contact, scenario, p):
     """(onset pitch, peak change, peak time s, least chin height m) of one run."""
     settings = rollout.Settings(record_state=True, record_every=1)
     s = simulate.simulate(
@@ -45,7 +46,8 @@ def measure(model, chain, scenario, p):
     q = np.asarray(s.runs["active"].out.qpos)
     i0 = int(np.searchsorted(t, 0.0))
     win = slice(i0, i0 + round(WINDOW_S / model.dt))
-    heights = np.array([float(cc.distance(chain, jnp.asarray(x[chain.qadr]))) for x in q[win]])
+    kin = mujoco.MjData(model.mj)
+    heights = np.array([cc.height_native(model.mj, contact, x, kin) for x in q[win]])
     k = i0 + int(np.argmax(pitch[win]))
     return pitch[i0], pitch[k] - pitch[i0], t[k], heights.min()
 
@@ -57,7 +59,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, help="also write the table (Markdown) here")
     a = ap.parse_args(argv)
     model = load("rider")
-    chain = cc.chain(model.mj, tuple(model.neck_dofs))
+    contact = cc.contact(model.mj, tuple(model.neck_dofs))
     rows = [
         "| set | contact | run | pitch at onset (deg) | peak (deg) | at (ms) | gap (mm) "
         "| least chin height (mm) |",
@@ -71,7 +73,7 @@ def main(argv=None):
             q = p if contact == "own" else p._replace(chin_stiffness=jnp.asarray(0.0))
             for trial in a.trials:
                 sc = from_csv(trial, model.dt)
-                onset, peak, tpk, hmin = measure(model, chain, sc, q)
+                onset, peak, tpk, hmin = measure(model, contact, sc, q)
                 rows.append(
                     f"| {name} | {contact} (k {float(q.chin_stiffness):.3g}) "
                     f"| {trial.stem} | {onset:.1f} | {peak:.1f} | {1e3 * tpk:.0f} "
