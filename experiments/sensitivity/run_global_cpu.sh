@@ -11,7 +11,9 @@
 #   circle:  the 0.8 g circle (9 s) over spec_circle_global.json (10 roll-controller, roller and
 #            helmet parameters around default_params()): steady and peak roll, peak left-roller
 #            activation.
-#   bash experiments/sensitivity/run_global_cpu.sh OUT_DIR [braking] [nbdl] [circle]
+#   nbdl_chin: the nbdl part on the chin-contact neck (spec_nbdl_global_chin.json: + chin_gap,
+#            chin_stiffness), around the adopted NBDL fit that default_params() keeps.
+#   bash experiments/sensitivity/run_global_cpu.sh OUT_DIR [braking] [nbdl] [nbdl_chin] [circle]
 #                                                            (default: braking nbdl)
 # Sizes R (default 16), N (default 128 braking), NBDL_N, CIRCLE_N (default 64). 2-core CPU,
 # 2026-12-22: braking 91 s + 673 s, nbdl 104 s + 256 s. The GPU study of issue 11 (N >= 4096
@@ -54,11 +56,18 @@ for p in "${parts[@]}"; do
          --outputs peak_pitch_deg,peak_activation.extensor)
       study morris_cpu_nbdl morris "$R" "${n[@]}"
       study sobol_cpu_nbdl sobol "$NBDL_N" --failures drop "${n[@]}" ;;
+    nbdl_chin)  # the same NBDL study on the chin-contact neck: around the adopted fit, + 2 contact parameters
+      chin="$root/experiments/results/nbdl_fit/cpu_cmaes_12x25_chin_peak_lead2_onset/result.json"
+      n=(--scenarios "$nbdl/nbdl_8g_frontal_1587.csv,$nbdl/nbdl_12g_frontal_1607.csv"
+         --spec "$here/spec_nbdl_global_chin.json" --base "$chin" --lead-in 2
+         --outputs peak_pitch_deg,peak_activation.extensor)
+      study morris_cpu_nbdl_chin morris "$R" "${n[@]}"
+      study sobol_cpu_nbdl_chin sobol "$NBDL_N" --failures drop "${n[@]}" ;;
     circle)
       c=(--scenarios circle --spec "$here/spec_circle_global.json"
          --outputs steady_roll_deg,peak_roll_deg,peak_activation.roll_left)
       study morris_cpu_circle morris "$R" "${c[@]}"
       study sobol_cpu_circle sobol "$CIRCLE_N" --failures drop "${c[@]}" ;;
-    *) echo "unknown part $p (braking, nbdl, circle)" >&2; exit 2 ;;
+    *) echo "unknown part $p (braking, nbdl, nbdl_chin, circle)" >&2; exit 2 ;;
   esac
 done
