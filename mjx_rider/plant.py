@@ -4,9 +4,9 @@ muscle forces -> activation -> passive and drive forces.
 :func:`plant_step` is called by the rollout's scan body (between MJX's ``fwd_velocity`` and
 ``fwd_actuation``) and by the native-MuJoCo oracle test (on ``mj_forward``'s quantities), so
 both run the very same controller, muscle and passive-force code. It reads only what MuJoCo's
-forward kinematics gives (``Sensors``: head orientation, tendon lengths and velocities, the
-state) and returns what the step applies: tendon actuator controls (``-tension``) and
-``qfrc_applied``.
+forward kinematics gives (``Sensors``, built by :func:`read_sensors`: head orientation, tendon
+lengths and velocities, the chin-chest contact's points and neck hinges, the state) and returns
+what the step applies: tendon actuator controls (``-tension``) and ``qfrc_applied``.
 
 Constants: :class:`Structure` holds the model's NumPy index maps, per-muscle data and the
 calibrated passive neck (static, closed over), :class:`PlantConstants` the plant's fixed
