@@ -59,7 +59,7 @@ def main(argv=None):
     ap.add_argument("--out", type=Path, help="also write the table (Markdown) here")
     a = ap.parse_args(argv)
     model = load("rider")
-    contact = cc.contact(model.mj, tuple(model.neck_dofs))
+    chin = cc.contact(model.mj, tuple(model.neck_dofs))
     rows = [
         "| set | contact | run | pitch at onset (deg) | peak (deg) | at (ms) | gap (mm) "
         "| least chin height (mm) |",
@@ -73,7 +73,7 @@ def main(argv=None):
             q = p if contact == "own" else p._replace(chin_stiffness=jnp.asarray(0.0))
             for trial in a.trials:
                 sc = from_csv(trial, model.dt)
-                onset, peak, tpk, hmin = measure(model, contact, sc, q)
+                onset, peak, tpk, hmin = measure(model, chin, sc, q)
                 rows.append(
                     f"| {name} | {contact} (k {float(q.chin_stiffness):.3g}) "
                     f"| {trial.stem} | {onset:.1f} | {peak:.1f} | {1e3 * tpk:.0f} "
