@@ -74,3 +74,30 @@ def test_every_run_loads_as_a_t1_scenario(path, caplog):
         np.testing.assert_array_equal(getattr(got, k), getattr(s, k), err_msg=k)
     ref = measured_scenarios.from_t1_csv(path, DT)
     np.testing.assert_array_equal(ref.veh_acc, s.veh_acc)
+
+
+def _columns(path):
+    import csv
+
+    with path.open(newline="") as f:
+        rows = list(csv.reader(line for line in f if not line.startswith("#")))
+    a = np.array(rows[1:], float)
+    return {name: a[:, i] for i, name in enumerate(rows[0])}
+
+
+@pytest.mark.parametrize("sev", ["8g", "12g"])
+def test_t1_displacement_files_match_the_runs(sev):
+    """``displacement/`` (experiments/nbdl_fit/t1_displacement.py) has T1 x and z for exactly
+    the runs of its severity, on each run's own time base, starting at rest."""
+    cols = _columns(NBDL / "displacement" / f"nbdl_{sev}_t1_displacement.csv")
+    runs = sorted(f.stem.rsplit("_", 1)[1] for f in FILES if f"_{sev}_" in f.name)
+    assert sorted(k.rsplit("_", 1)[1] for k in cols if k.startswith("t1_x_")) == runs
+    assert sorted(k.rsplit("_", 1)[1] for k in cols if k.startswith("t1_z_")) == runs
+    for run in runs:
+        tr = load_trial(NBDL / f"nbdl_{sev}_frontal_{run}.csv")
+        n = len(tr.t)
+        np.testing.assert_allclose(cols["time_s"][:n], tr.t, atol=1e-9)
+        x = cols[f"t1_x_disp_mm_{run}"]
+        assert abs(x[0]) < 1.0 and np.all(np.isfinite(x))
+        # T1 moves forward in the harness by several centimetres, less than the head does
+        assert 40.0 < x.max() < tr.measured["head_x_disp_mm"].max()

@@ -1,0 +1,197 @@
+"""Head translation relative to T1 against head rotation in the NBDL calibration runs, model
+against volunteers (issue 10: the model's head turns 13-14 ms early; ``rise_rate.py``).
+
+The volunteers' head displacement relative to T1 is the source's head x / z displacement minus
+its T1 x / z displacement (``experiments/data/nbdl/displacement/``, written by
+``t1_displacement.py`` from the same ARCGen files as the trial CSVs; both in the source's frame,
+mm). The model's is its head centre of mass relative to the ``t1`` site, in the world frame
+(x forward, z up), from sled onset. Each set's means over the 10 runs of each severity: a table
+of both at fixed times, the time each reaches 20 and 50 mm of forward translation with the
+head's rotation at that moment, and a figure.
+
+    python experiments/nbdl_fit/head_translation.py [--nbdl experiments/data/nbdl] [--out DIR]
+
+Float64 on the CPU, 1 ms records; the 8 g and 12 g calibration runs (the 15 g runs are not read).
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import matplotlib  # noqa: E402
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+from mjx_rider import batch, motion_formats, provenance, rollout  # noqa: E402
+from mjx_rider import params as rp  # noqa: E402
+from mjx_rider.model import load  # noqa: E402
+from mjx_rider.validation import dynamics  # noqa: E402
+
+TIMES_MS = (60, 80, 90, 100, 110, 120, 140, 160, 180, 200)
+LEVELS_MM = (20.0, 50.0)
+SEVERITIES = ("8g", "12g")
+
+
+def read_columns(path: Path) -> dict:
+    """{column: values} of a CSV whose ``#`` lines are comments (``t1_displacement.py``'s)."""
+    with path.open(newline="") as f:
+        rows = list(csv.reader(line for line in f if not line.startswith("#")))
+    a = np.array(rows[1:], float)
+    return {name: a[:, i] for i, name in enumerate(rows[0])}
+
+
+def volunteer_series(runs, folder: Path) -> dict:
+    """{run name: (t s, head - T1 x mm, head - T1 z mm, head pitch deg)} on the trial's time
+    base; T1's displacement from ``folder/displacement/``."""
+    out = {}
+    for sev in SEVERITIES:
+        path = folder / "displacement" / f"nbdl_{sev}_t1_displacement.csv"
+        if not path.exists():
+            raise SystemExit(f"{path}: missing (python experiments/nbdl_fit/t1_displacement.py)")
+        t1 = read_columns(path)
+        for r in runs:
+            if r.severity != sev:
+                continue
+            run = r.name.rsplit("_", 1)[1]
+            cols = motion_formats.load_t1_motion(r.path).columns
+            t = cols["time_s"] - cols["time_s"][0]
+            n = min(len(t), len(t1["time_s"]))
+            if np.max(np.abs(t1["time_s"][:n] - cols["time_s"][:n])) > 1e-9:
+                raise SystemExit(f"{path}: time base differs from {r.path.name}")
+            out[r.name] = (t[:n], cols["head_x_disp_mm"][:n] - t1[f"t1_x_disp_mm_{run}"][:n],
+                           cols["head_z_disp_mm"][:n] - t1[f"t1_z_disp_mm_{run}"][:n],
+                           cols["head_pitch_deg"][:n])
+    return out
+
+
+def model_series(model, runs, params) -> dict:
+    """{set label: {run name: (t s, x mm, z mm, pitch deg)}}: head COM relative to the ``t1``
+    site (world frame) and head pitch, changes from sled onset, native kinematics on the
+    recorded states."""
+    scens = dynamics.impact_scenarios(model, runs, quick=True)[: len(runs)]
+    b = batch.make_batch(model, scens, rollout.Settings(record_every=1, record_state=True))
+    mj = model.mj
+    d = mujoco.MjData(mj)
+    head, t1 = model.head_body, mj.site("t1").id
+    res = {}
+    for label, p in params.items():
+        res[label] = {}
+        for r, s, (out, st, _) in zip(runs, scens, b.simulate(p)):
+            if int(st) != 0:
+                raise SystemExit(f"{label}: {r.name} did not end ok (status {int(st)})")
+            qpos, pitch = np.asarray(out.qpos), np.asarray(out.head)[:, 0]
+            n0 = round(-float(s.t[0]) / float(out.t[1] - out.t[0]))
+            rel = []
+            for q in qpos[n0:]:
+                d.qpos[:] = q
+                mujoco.mj_kinematics(mj, d)
+                rel.append(d.xipos[head] - d.site_xpos[t1])
+            rel = 1e3 * (np.array(rel) - rel[0])
+            t = np.asarray(out.t)[n0:] - np.asarray(out.t)[n0]
+            res[label][r.name] = (t, rel[:, 0], rel[:, 2], pitch[n0:] - pitch[n0])
+    return res
+
+
+def first_reach(t, x, level):
+    k = np.nonzero(x >= level)[0]
+    if len(k) == 0 or k[0] == 0:
+        return np.nan
+    i = k[0]
+    return t[i - 1] + (level - x[i - 1]) / (x[i] - x[i - 1]) * (t[i] - t[i - 1])
+
+
+def summary(series: dict, names: list[str]):
+    """(values at TIMES_MS: (n_times, 3) means of x, z, pitch; per level: (mean time s,
+    mean pitch deg at that time))."""
+    at = np.array([[np.mean([np.interp(tm / 1e3, series[nm][0], series[nm][k + 1])
+                             for nm in names]) for k in range(3)] for tm in TIMES_MS])
+    reach = []
+    for lv in LEVELS_MM:
+        ts = [first_reach(series[nm][0], series[nm][1], lv) for nm in names]
+        ps = [np.interp(tt, series[nm][0], series[nm][3]) for tt, nm in zip(ts, names)]
+        reach.append((np.nanmean(ts), np.nanmean(ps)))
+    return at, reach
+
+
+def plot(vol, mod, runs, path: Path):
+    fig, axs = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
+    titles = ("head - T1, x (mm, forward)", "head - T1, z (mm, up)", "head pitch (deg)")
+    for i, sev in enumerate(SEVERITIES):
+        names = [r.name for r in runs if r.severity == sev]
+        for k in range(3):
+            ax = axs[i, k]
+            tv = vol[names[0]][0]
+            v = np.array([np.interp(tv, vol[nm][0], vol[nm][k + 1]) for nm in names])
+            ax.fill_between(1e3 * tv, v.min(0), v.max(0), color="0.85", label="volunteers (range)")
+            ax.plot(1e3 * tv, v.mean(0), "k", lw=2, label="volunteers (mean)")
+            for (label, ser), c in zip(mod.items(), ("C0", "C3")):
+                tm = ser[names[0]][0]
+                m = np.array([np.interp(tm, ser[nm][0], ser[nm][k + 1]) for nm in names])
+                ax.plot(1e3 * tm, m.mean(0), c, label=f"model, {label}")
+            ax.set_title(f"NBDL {sev}: {titles[k]}", fontsize=10)
+            ax.set_xlim(0, 250)
+            ax.grid(alpha=0.3)
+            if i == 1:
+                ax.set_xlabel("time from sled onset (ms)")
+    axs[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--nbdl", type=Path, default=Path("experiments/data/nbdl"))
+    ap.add_argument("--out", type=Path, help="write table.md, head_translation.png, run.json")
+    a = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    model = load("rider")
+    runs = dynamics.nbdl_runs(a.nbdl, model.dt)
+    if any("15g" in r.name for r in runs):
+        raise SystemExit("head_translation.py reads only the 8 g and 12 g calibration runs")
+    vol = volunteer_series(runs, a.nbdl)
+    mod = model_series(model, runs, {"default_params()": rp.default_params(),
+                                     "passive_params()": rp.passive_params()})
+    lines = ["| set | severity | " + " | ".join(f"{t} ms" for t in TIMES_MS) + " |",
+             "|---|---|" + "---|" * len(TIMES_MS)]
+    reach_lines = ["| set | severity | " + " | ".join(
+        f"x reaches {lv:g} mm at (ms) | head pitch then (deg)" for lv in LEVELS_MM) + " |",
+        "|---|---|" + "---|" * (2 * len(LEVELS_MM))]
+    for sev in SEVERITIES:
+        names = [r.name for r in runs if r.severity == sev]
+        for label, ser in [("volunteers (NBDL)", vol)] + list(mod.items()):
+            at, reach = summary(ser, names)
+            cells = [f"{x:.0f} / {z:.0f} / {p:.1f}" for x, z, p in at]
+            lines.append(f"| {label} | {sev} | " + " | ".join(cells) + " |")
+            reach_lines.append(f"| {label} | {sev} | " + " | ".join(
+                f"{1e3 * tt:.0f} | {pp:.1f}" for tt, pp in reach) + " |")
+    table = ("Head centre of mass relative to T1, x / z (mm) / head pitch (deg), changes from "
+             "sled onset, means over the runs of each severity:\n\n" + "\n".join(lines) +
+             "\n\nWhen the head has moved 20 and 50 mm forward of T1, and how far it has turned "
+             "by then:\n\n" + "\n".join(reach_lines) + "\n")
+    print(table)
+    secs = time.perf_counter() - t_start
+    print(f"({secs:.0f} s, float64, {jax.devices()[0].platform})")
+    if a.out:
+        a.out.mkdir(parents=True, exist_ok=True)
+        (a.out / "table.md").write_text(table)
+        plot(vol, mod, runs, a.out / "head_translation.png")
+        (a.out / "run.json").write_text(json.dumps(provenance.json_clean({
+            "argv": sys.argv, "seconds": secs, "environment": provenance.environment_info(),
+            "commit": provenance.git_commit(), "runs": [r.name for r in runs]}), indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,165 @@
+"""What-ifs of the neck's joint structure against the NBDL calibration runs (issue 10: the
+model's head turns 13-14 ms before the volunteers' and its flexion peaks come early).
+
+``head_translation.py`` shows that the passive model's head moves forward of T1 on the
+volunteers' schedule but turns three times as far while doing so. Two structural changes that
+could let the head translate with less rotation, each a copy of ``rider.xml`` edited in one
+place, nothing fitted or adopted (``default_params()`` / ``passive_params()`` unchanged, the
+calibrated passive curves, strengths and contact as they are):
+
+* ``shear``: a slide ``head_shear`` (x of the atlas frame: forward) at the top of the head's
+  joints, a linear spring and damper as MJCF joint ``stiffness`` / ``damping`` (damping ratio
+  ``--zeta`` of the head's mass), applied by MuJoCo's own passive force through mjx. Scale: one
+  cervical motion segment's anterior shear stiffness is ~60 N/mm (Moroney, Schultz, Miller &
+  Andersson 1988, J Biomech 21(9):769), seven in series ~9 N/mm. The chin-chest contact's force
+  acts on the hinges only here (its component along the slide is left out; the contact acts
+  near the flexion peak, after the onset).
+* ``lower hinge``: ``neck_pitch``'s axis moved down along the neck body's z, towards the
+  T1-C7 joint (44 mm below: the ``t1`` site). The shipped hinge sits at the ratio-weighted mean
+  of HYOID's T1-C7 ... C3-C2 centres, which gives HYOID's coupled lower-neck flexion exactly
+  to first order (``models/README.md``); HYOID's coupling turns all those levels the same way,
+  so it has no S-curve of its own below C2.
+
+Reported per set and severity (means over the 10 runs): the head's rise (times to 10 / 30 deg
+of pitch, the flexion peak) as ``rise_rate.py`` measures it, and when the head centre of mass
+has moved 20 / 50 mm forward of T1 with the head's pitch at that moment, as
+``head_translation.py`` measures it.
+
+    python experiments/nbdl_fit/neck_structure_whatif.py [--out table.md]
+
+Float64 on the CPU; the 8 g and 12 g calibration runs (the 15 g runs are not read).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import shutil
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import jax
+
+jax.config.update("jax_enable_x64", True)
+
+import mujoco  # noqa: E402
+import numpy as np  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import head_translation as ht  # noqa: E402
+from rise_rate import features  # noqa: E402
+
+from mjx_rider import chin_contact, provenance  # noqa: E402
+from mjx_rider import params as rp  # noqa: E402
+from mjx_rider.model import load, models_dir  # noqa: E402
+from mjx_rider.validation import dynamics  # noqa: E402
+
+HEAD_MASS = 4.5  # kg (models/README.md); for the damping ratio of the shear mode
+LOWER = '<joint name="neck_pitch" type="hinge" axis="0 1 0" pos="0 0 0"/>'
+UPPER = '<joint name="head_pitch"'
+_CONTACT = chin_contact.contact
+
+
+def _contact_on_hinges(mj, dofs):
+    """The chin-chest contact of ``rider.xml`` with its joint ids looked up in ``mj``
+    (``chin_contact.contact`` refuses a slide on the torso-head chain; the slide adds no site or
+    body, so the contact's sites and bodies are those of ``rider.xml``)."""
+    c = _CONTACT(mujoco.MjModel.from_xml_path(str(models_dir() / "rider.xml")), dofs)
+    return c._replace(joints=np.array([mj.joint(n).id for n in dofs]))
+
+
+def _edited(folder: Path, tag: str, old: str, new: str):
+    src = models_dir() / "rider.xml"
+    xml = src.read_text()
+    if xml.count(old) != 1:
+        raise SystemExit(f"{src}: expected {old!r} once (regenerated model?)")
+    out = folder / f"{tag}.xml"
+    out.write_text(xml.replace(old, new, 1))
+    shutil.copy(src.with_name("rider_meta.json"), folder / f"{tag}_meta.json")
+    return load(str(out))
+
+
+def shear_model(folder: Path, stiffness: float, zeta: float):
+    damping = 2.0 * zeta * np.sqrt(stiffness * HEAD_MASS)
+    joint = (f'<joint name="head_shear" type="slide" axis="1 0 0" pos="0 0 0" '
+             f'stiffness="{stiffness:.6g}" damping="{damping:.6g}"/>')
+    m = _edited(folder, f"shear_{stiffness:g}", UPPER, joint + UPPER)
+    return m, f"shear {stiffness / 1e3:g} N/mm, {damping:.0f} N s/m", m.qadr["head_shear"]
+
+
+def lower_hinge_model(folder: Path, dz: float):
+    new = LOWER.replace('pos="0 0 0"', f'pos="0 0 {dz:.6g}"')
+    return _edited(folder, f"lower_{dz:g}", LOWER, new), f"lower hinge {1e3 * dz:+.0f} mm", None
+
+
+def rows(label, model, runs, shear_q):
+    chin_contact.contact = _contact_on_hinges if shear_q is not None else _CONTACT
+    try:
+        mod = ht.model_series(model, runs, {"default_params()": rp.default_params(),
+                                            "passive_params()": rp.passive_params()})
+    finally:
+        chin_contact.contact = _CONTACT
+    out = []
+    for sev in ht.SEVERITIES:
+        names = [r.name for r in runs if r.severity == sev]
+        for set_label, ser in mod.items():
+            f = np.mean([features(ser[n][0], ser[n][3]) for n in names], 0)
+            _, reach = ht.summary(ser, names)
+            out.append((sev, f"| {label} | {set_label} | {sev} | {1e3 * f[0]:.0f} | "
+                        f"{1e3 * f[1]:.0f} | {1e3 * f[5]:.0f} | {f[6]:.1f} | "
+                        + " | ".join(f"{1e3 * t:.0f} | {p:.1f}" for t, p in reach) + " |"))
+    return out
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--nbdl", type=Path, default=Path("experiments/data/nbdl"))
+    ap.add_argument("--out", type=Path, help="also write the table (Markdown) and a .json here")
+    ap.add_argument("--shear", default="1e3,10e3,100e3", help="shear stiffnesses (N/m)")
+    ap.add_argument("--zeta", type=float, default=0.3, help="damping ratio of the shear mode")
+    ap.add_argument("--lower", default="-0.022,-0.044",
+                    help="shifts of neck_pitch's axis along the neck body's z (m)")
+    a = ap.parse_args(argv)
+    t_start = time.perf_counter()
+    base = load("rider")
+    runs = dynamics.nbdl_runs(a.nbdl, base.dt)
+    if any("15g" in r.name for r in runs):
+        raise SystemExit("neck_structure_whatif.py reads only the 8 g and 12 g calibration runs")
+    vol = ht.volunteer_series(runs, a.nbdl)
+    lines = []
+    for sev in ht.SEVERITIES:
+        names = [r.name for r in runs if r.severity == sev]
+        f = np.mean([features(vol[n][0], vol[n][3]) for n in names], 0)
+        _, reach = ht.summary(vol, names)
+        lines.append((sev, f"| - | volunteers (NBDL) | {sev} | {1e3 * f[0]:.0f} | "
+                      f"{1e3 * f[1]:.0f} | {1e3 * f[5]:.0f} | {f[6]:.1f} | "
+                      + " | ".join(f"{1e3 * t:.0f} | {p:.1f}" for t, p in reach) + " |"))
+    lines += rows("none (rider.xml)", base, runs, None)
+    with tempfile.TemporaryDirectory() as tmp:
+        for k in (float(x) for x in a.shear.split(",") if x):
+            m, label, q = shear_model(Path(tmp), k, a.zeta)
+            lines += rows(label, m, runs, q)
+        for dz in (float(x) for x in a.lower.split(",") if x):
+            m, label, q = lower_hinge_model(Path(tmp), dz)
+            lines += rows(label, m, runs, q)
+    head = ("| structure | set | severity | t 10 deg (ms) | t 30 deg (ms) | peak time (ms) "
+            "| peak (deg) | x 20 mm at (ms) | pitch then (deg) | x 50 mm at (ms) "
+            "| pitch then (deg) |")
+    table = "\n".join([head, "|" + "---|" * 11] + [s for sev in ht.SEVERITIES
+                                                    for v, s in lines if v == sev])
+    print(table)
+    secs = time.perf_counter() - t_start
+    print(f"\n(means over the 10 runs of each severity; {secs:.0f} s, float64, "
+          f"{jax.devices()[0].platform})")
+    if a.out:
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(table + "\n")
+        a.out.with_suffix(".json").write_text(json.dumps(provenance.json_clean({
+            "argv": sys.argv, "seconds": secs, "commit": provenance.git_commit(),
+            "environment": provenance.environment_info()}), indent=1) + "\n")
+
+
+if __name__ == "__main__":
+    main()
