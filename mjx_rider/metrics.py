@@ -28,7 +28,9 @@ extremes; a time is scenario time, ``t_offset + Outputs.t``):
 * per activation channel ``c`` (the 5 groups, then ``roll_left``, ``roll_right``):
   ``peak_activation.c`` (max), ``steady_activation.c`` (mean over the last ``steady`` s of the
   window) and ``ripple_activation.c`` (max - min over those same last ``steady`` s: an
-  oscillating or still-climbing activation shows here, a settled one gives ~0).
+  oscillating or still-climbing activation shows here, a settled one gives ~0);
+  :func:`detrended_peak_to_peak` is the same about the window's straight line (the swing
+  without the drift; the validation's smoothness rows read both).
 * ``activation_settling_time_s``: from the window start to the first sample after the last one
   where any group activation is further than ``act_band`` (default 0.05) from its steady value;
   an activation still rising at the end of the window gives ~the window length.
@@ -92,6 +94,21 @@ def wmax(x, w):
     """Maximum of ``x`` (n,) over the window; NaN for an empty window."""
     m = jnp.max(jnp.where(w > 0, x, -jnp.inf))
     return jnp.where(jnp.isfinite(m), m, jnp.nan)
+
+
+def detrended_peak_to_peak(x, w, t):
+    """Peak to peak (max - min) over the window of ``x`` (n,) minus its weighted least-squares
+    straight line in ``t`` (n,): the part of ``x`` that goes up and down. A constant or a steady
+    drift gives ~0; a swing of peak-to-peak ``A`` faster than the window gives ~``A``; a swing
+    slower than about twice the window's length reads mostly as the line. NaN for an empty
+    window."""
+    w = jnp.asarray(w, x.dtype)
+    n = jnp.maximum(jnp.sum(w), 1.0)
+    tc = t - jnp.sum(w * t) / n
+    xc = x - jnp.sum(w * x) / n
+    slope = jnp.sum(w * tc * xc) / jnp.maximum(jnp.sum(w * tc * tc), jnp.finfo(x.dtype).tiny)
+    r = xc - slope * tc
+    return wmax(r, w) + wmax(-r, w)
 
 
 def wargmax_time(x, w, t):

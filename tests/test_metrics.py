@@ -168,3 +168,25 @@ def test_onset_tilt_reads_the_head_at_the_references_first_sample():
     assert float(metrics.onset_tilt(o, rel)) == pytest.approx(want)
     obj = Objective({"tracking_rms": 1.0, "onset_tilt": 2.0}, t_from=None)
     assert float(obj(o, 0, rel, smooth=False)) == pytest.approx(2 * want)
+
+
+def test_detrended_peak_to_peak_matches_numpy_polyfit():
+    """The swing about the window's least-squares line, against numpy's own line fit on the
+    window's samples: a drift alone gives ~0, a swing on a drift gives the swing."""
+    rng = np.random.default_rng(3)
+    t = np.arange(0.0, 2.0, 0.001)
+    w = ((t >= 1.5) & (t < 2.0)).astype(float)
+    sel = w > 0
+    drift = 0.34 - 0.18 * (t - 1.5)  # 0.34 -> 0.25 over the window
+    swing = 0.04 * np.sin(2 * np.pi * 10 * t + 0.3)  # 0.08 peak to peak
+    for x in (drift, drift + swing, drift + swing + 0.01 * rng.standard_normal(t.size)):
+        line = np.polyval(np.polyfit(t[sel], x[sel], 1), t[sel])
+        want = np.ptp(x[sel] - line)
+        got = float(metrics.detrended_peak_to_peak(x, w, t))
+        assert got == pytest.approx(want, abs=1e-9)
+    assert float(metrics.detrended_peak_to_peak(drift, w, t)) < 1e-9
+    # the line also takes a little of the swing's own slope: p-p 0.08 reads 0.080-0.095
+    assert 0.08 <= float(metrics.detrended_peak_to_peak(drift + swing, w, t)) <= 0.095
+    # the raw window peak to peak counts the drift
+    assert np.ptp(drift[sel]) == pytest.approx(0.09, rel=0.01)
+    assert np.isnan(float(metrics.detrended_peak_to_peak(drift, np.zeros_like(t), t)))

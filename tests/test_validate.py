@@ -100,8 +100,19 @@ def test_ripple_reads_rest_and_each_phase_end():
     still[sel, 0] = 0.1
     v, where = cases.ripple(Run(scen, out._replace(activation_side=still), 0, -1))
     assert v == pytest.approx(0.03, rel=0.05) and where == "at rest before, extensor"
-    (row,) = cases.smoothness_rows([Run(scen, out, 0, -1)], "default")
-    assert row.passed is False and row.target == "<= 0.05"
+    raw, swing_row = cases.smoothness_rows([Run(scen, out, 0, -1)], "default")
+    assert raw.passed is False and raw.target == "<= 0.05"
+    assert swing_row.passed is False and "straight line" in swing_row.quantity
+    # a drift in the steady end of a phase: the ripple counts it, the oscillation does not
+    drifting = side.copy()
+    drifting[sel, 0] = 0.34 - 0.18 * (t[sel] - 3.5)  # 0.34 -> 0.25, no swing
+    run = Run(scen, out._replace(activation_side=drifting), 0, -1)
+    v, where = cases.ripple(run)
+    assert v == pytest.approx(0.09, rel=0.03) and where == "at rest, roll_left"
+    v, where = cases.oscillation(run)
+    assert 0.03 <= v <= 0.036 and where == "at rest before, extensor"  # the 0.03 swing
+    raw, swing_row = cases.smoothness_rows([run], "default")
+    assert raw.passed is False and swing_row.passed is True
 
 
 def test_nbdl_metrics_compare_changes_from_onset():

@@ -6,8 +6,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import jax.numpy as jnp
 import numpy as np
 
+from mjx_rider import metrics
+from mjx_rider.validation import dynamics
 from mjx_rider.validation import targets as T
 from mjx_rider.validation.dynamics import window_mean, window_summary
 
@@ -179,13 +182,37 @@ def ripple(run, steady: float = 0.5) -> tuple[float, str]:
     return float(worst), where
 
 
+def oscillation(run, steady: float = 0.5) -> tuple[float, str]:
+    """:func:`ripple` about each window's straight line (``metrics.detrended_peak_to_peak``):
+    the largest swing of any group or roller side over the same steady windows, without the
+    drift of an activation still settling; with the window and channel where it is largest."""
+    out = dynamics.as_jax(run.out)
+    t0 = float(run.scenario.t[0])
+    acts = jnp.concatenate([out.activation, out.activation_side], axis=-1)
+    worst, where = -np.inf, ""
+    for a, b, label in steady_windows(run.scenario, steady):
+        mask = (np.asarray(run.out.t) + t0 <= b - 1e-9 + metrics.T_TOL).astype(float)
+        ws = metrics.steady_window(out, metrics.window(out, a, t0, mask), steady)
+        for i, c in enumerate(metrics.CHANNELS):
+            v = float(metrics.detrended_peak_to_peak(acts[:, i], ws, out.t))
+            if np.isfinite(v) and v > worst:
+                worst, where = v, f"{label}, {c}"
+    return float(worst), where
+
+
 def smoothness_rows(runs: list, label: str) -> list[Row]:
-    """Per scenario of an active rider: :func:`ripple` <= 0.05 (issue 10)."""
+    """Per scenario of an active rider: :func:`ripple` <= 0.05 and :func:`oscillation` <= 0.05
+    (issue 10: "no group's activation oscillates by more than 0.05 peak to peak"; the first
+    also counts an activation still drifting, the second only its swing)."""
     rows = []
     for r in runs:
         v, where = ripple(r)
         rows.append(_rated(f"smoothness: {r.scenario.name}", "activation ripple (p-p), rest and "
                            f"steady phases; worst: {where}", label, v, T.RIPPLE_MAX))
+        v, where = oscillation(r)
+        rows.append(_rated(f"smoothness: {r.scenario.name}", "activation oscillation (p-p "
+                           f"about the window's straight line), rest and steady phases; worst: "
+                           f"{where}", label, v, T.RIPPLE_MAX))
     return rows
 
 

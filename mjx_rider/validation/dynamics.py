@@ -69,13 +69,14 @@ def run_batch(model: RiderModel, scens, params: dict, record_every: int) -> dict
     return res, b.compile_seconds
 
 
-def _as_jax(out):
+def as_jax(out):
+    """``out``'s arrays as JAX arrays (the metrics' input)."""
     return jax.tree_util.tree_map(jnp.asarray, out)
 
 
 def window_summary(run: Run, t_from: float = 0.0, t_to: float | None = None) -> dict:
     """``metrics.summary`` of the event (scenario time in [t_from, t_to]) as floats."""
-    out = _as_jax(run.out)
+    out = as_jax(run.out)
     t0 = float(run.scenario.t[0])
     mask = None
     if t_to is not None:
@@ -87,7 +88,7 @@ def window_summary(run: Run, t_from: float = 0.0, t_to: float | None = None) -> 
 def window_mean(run: Run, column: int, t_from: float, t_to: float, absolute: bool = False):
     """Mean over [t_from, t_to] (scenario time) of head angle ``column`` (deg; |.| if
     ``absolute``): ``metrics.wmean`` on the window."""
-    out = _as_jax(run.out)
+    out = as_jax(run.out)
     t0 = float(run.scenario.t[0])
     mask = (np.asarray(run.out.t) + t0 <= t_to + metrics.T_TOL).astype(float)
     x = out.head[:, column]
@@ -114,7 +115,7 @@ def nbdl_metrics(run: Run, meas: NBDLRun) -> dict:
     s = window_summary(rel, 0.0, meas.t[-1])
     model_pitch = head[n_lead:n_lead + L, 0]
     ref = metrics.make_reference(pitch=meas.head_pitch, start=n_lead, relative=True)
-    iso = float(_ISO(_as_jax(run.out), ref))
+    iso = float(_ISO(as_jax(run.out), ref))
     return {
         "peak_deg": s["pitch_max_deg"],
         "peak_time_s": s["pitch_max_time_s"],
