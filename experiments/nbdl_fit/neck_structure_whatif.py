@@ -20,6 +20,13 @@ calibrated passive curves, strengths and contact as they are):
   to first order (``models/README.md``); HYOID's coupling turns all those levels the same way,
   so it has no S-curve of its own below C2.
 
+* ``--chain v4_c1yaw`` (separately): the 9-dof chain of ``models/build_rider.CHAINS``, with two
+  lower bodies (C7..C5 and C4..C2) that can bend against each other, each lower curve of
+  ``calibrated.json`` split in series between them (half the angle at the same moment: k0,
+  beta, k_tone and damping x 2, end-of-range and tone angles x 1/2, end damping x sqrt 2). It
+  reports each set's status on the first 8 g run, where the neck sits at onset and where a world
+  fails, at the time steps of ``--dt``: a probe of whether the chain runs at all, not a rating.
+
 Reported per set and severity (means over the 10 runs): the head's rise (times to 10 / 30 deg
 of pitch, the flexion peak) as ``rise_rate.py`` measures it, and when the head centre of mass
 has moved 20 / 50 mm forward of T1 with the head's pitch at that moment, as
@@ -51,7 +58,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import head_translation as ht  # noqa: E402
 from rise_rate import features  # noqa: E402
 
-from mjx_rider import chin_contact, provenance  # noqa: E402
+from mjx_rider import batch, chin_contact, provenance, rollout  # noqa: E402
 from mjx_rider import params as rp  # noqa: E402
 from mjx_rider.model import load, models_dir  # noqa: E402
 from mjx_rider.validation import dynamics  # noqa: E402
@@ -94,6 +101,61 @@ def lower_hinge_model(folder: Path, dz: float):
     return _edited(folder, f"lower_{dz:g}", LOWER, new), f"lower hinge {1e3 * dz:+.0f} mm", None
 
 
+def v4_model(folder: Path, dt: float):
+    """The ``v4_c1yaw`` chain (``build_rider.write``) with the series-split passive curves."""
+    sys.path.insert(0, str(models_dir()))
+    from build_rider import write  # models/ holds the generator; it is not a package
+
+    meta = write(folder, "v4_c1yaw", 0.0, chain_name="v4_c1yaw")
+    cal = json.loads((models_dir() / "passive_data" / "calibrated.json").read_text())
+    names, P = cal["dofs"], cal["params"]
+    cols = {k: [] for k in ("k0", "theta_pos", "theta_neg", "beta_pos", "beta_neg", "k_tone",
+                            "theta_tone", "damping", "end_damping", "bias")}
+    for dof in meta["neck_dofs"]:
+        body, axis = dof.split("_")
+        i = names.index(f"{'neck' if body == 'lowneck' else body}_{axis}")
+        s = 0.5 if body in ("lowneck", "neck") else 1.0  # share of the lumped lower rotation
+        for k, f in (("k0", 1 / s), ("theta_pos", s), ("theta_neg", s), ("beta_pos", 1 / s),
+                     ("beta_neg", 1 / s), ("k_tone", 1 / s), ("theta_tone", s),
+                     ("damping", 1 / s), ("end_damping", s**-0.5), ("bias", 1.0)):
+            cols[k].append(P[k][i] * f)
+    cols.update(m_end=P["m_end"], m_cap=P["m_cap"])
+    (folder / "v4_c1yaw_passive.json").write_text(json.dumps(
+        {"dofs": meta["neck_dofs"], "params": cols, "sources": "series split of calibrated.json"}))
+    return load(str(folder / "v4_c1yaw.xml"), timestep=dt)
+
+
+def v4_probe(runs, dts) -> list[str]:
+    """Status, failing step and posture at onset of the first 8 g run on the v4 chain."""
+    out_lines = []
+    # the chest plane's sternohyoid point is the third site of that path on this chain (a via
+    # point on the C7..C5 body comes first)
+    sternum = chin_contact.STERNUM_SITES
+    chin_contact.STERNUM_SITES = ("Sterno_hyoid_R_p2", "Sterno_hyoid_L_p2")
+    try:
+        for dt in dts:
+            with tempfile.TemporaryDirectory() as tmp:
+                m = v4_model(Path(tmp), dt)
+                run = [r for r in dynamics.nbdl_runs(runs, m.dt) if r.severity == "8g"][:1]
+                scen = dynamics.impact_scenarios(m, run, quick=True)[:1]
+                b = batch.make_batch(m, scen, rollout.Settings(record_every=1))
+                for label, p in (("passive_params()", rp.passive_params()),
+                                 ("default_params()", rp.default_params())):
+                    ((out, st, fs),) = b.simulate(p)
+                    n0 = round(-float(scen[0].t[0]) / m.dt)
+                    k = min(n0, int(fs) - 1) if int(fs) >= 0 else n0
+                    ang = np.asarray(out.neck_angles)[k]
+                    t_fail = "-" if int(fs) < 0 else f"{(int(fs) - n0) * m.dt * 1e3:+.0f} ms"
+                    out_lines.append(
+                        f"| {run[0].name} | {1e3 * dt:g} ms | {label} | "
+                        f"{['ok', 'diverged', 'non-finite'][int(st)]} | {t_fail} | "
+                        + ", ".join(f"{d} {a:.1f}" for d, a in zip(m.neck_dofs, ang)
+                                    if d.endswith("pitch")) + " |")
+    finally:
+        chin_contact.STERNUM_SITES = sternum
+    return out_lines
+
+
 def rows(label, model, runs, shear_q):
     chin_contact.contact = _contact_on_hinges if shear_q is not None else _CONTACT
     try:
@@ -121,8 +183,20 @@ def main(argv=None):
     ap.add_argument("--zeta", type=float, default=0.3, help="damping ratio of the shear mode")
     ap.add_argument("--lower", default="-0.022,-0.044",
                     help="shifts of neck_pitch's axis along the neck body's z (m)")
+    ap.add_argument("--chain", choices=["v4_c1yaw"], help="only the 9-dof chain's probe")
+    ap.add_argument("--dt", default="0.001,0.00025", help="time steps of the --chain probe (s)")
     a = ap.parse_args(argv)
     t_start = time.perf_counter()
+    if a.chain:
+        lines = v4_probe(a.nbdl, [float(x) for x in a.dt.split(",")])
+        head = ("| run | dt | set | status | fails at (from onset) | pitch joints (deg) at "
+                "onset, or one step before failing |")
+        table = "\n".join([head, "|---|---|---|---|---|---|"] + lines)
+        print(table)
+        if a.out:
+            a.out.parent.mkdir(parents=True, exist_ok=True)
+            a.out.write_text(table + "\n")
+        return
     base = load("rider")
     runs = dynamics.nbdl_runs(a.nbdl, base.dt)
     if any("15g" in r.name for r in runs):
