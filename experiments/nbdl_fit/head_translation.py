@@ -7,9 +7,14 @@ its T1 x / z displacement (``experiments/data/nbdl/displacement/``, written by
 mm). The model's is its head centre of mass relative to the ``t1`` site, in the world frame
 (x forward, z up), from sled onset. Each set's means over the 10 runs of each severity: a table
 of both at fixed times, the time each reaches 20 and 50 mm of forward translation with the
-head's rotation at that moment, and a figure.
+head's rotation at that moment, and a figure. With ``--out``, also the ISO/TS 18571 rating of
+each run's three channels (x, z relative to T1, head pitch; over the volunteer's 0-299 ms, on
+the model's 1 ms samples) with its phase shift (ms, + = the model lags), per run
+(``iso_per_run.csv``) and as means over the fitted and the held-out runs of the adopted NBDL fit
+(``--fit-result``: a ``mjx-rider fit`` result whose ``trials[].role`` names them).
 
     python experiments/nbdl_fit/head_translation.py [--nbdl experiments/data/nbdl] [--out DIR]
+        [--fit-result FIT_RESULT.json]   (default: the adopted fit's, FIT below)
 
 Float64 on the CPU, 1 ms records; the 8 g and 12 g calibration runs (the 15 g runs are not read).
 """
@@ -30,15 +35,20 @@ jax.config.update("jax_enable_x64", True)
 import matplotlib  # noqa: E402
 
 matplotlib.use("Agg")
+import jax.numpy as jnp  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
 from mjx_rider import batch, motion_formats, provenance, rollout  # noqa: E402
 from mjx_rider import params as rp  # noqa: E402
+from mjx_rider.iso18571 import iso18571  # noqa: E402
 from mjx_rider.model import load  # noqa: E402
 from mjx_rider.validation import dynamics  # noqa: E402
 
+FIT = Path("experiments/results/nbdl_fit/cpu_cmaes_12x25_chin_peak_lead2_onset/result.json")
+CHANNELS = ("x", "z", "pitch")
+_ISO = jax.jit(iso18571)
 TIMES_MS = (60, 80, 90, 100, 110, 120, 140, 160, 180, 200)
 LEVELS_MM = (20.0, 50.0)
 SEVERITIES = ("8g", "12g")
@@ -125,6 +135,43 @@ def summary(series: dict, names: list[str]):
     return at, reach
 
 
+def iso_per_run(vol, mod, runs, roles: dict) -> list[dict]:
+    """Per set and run: ISO/TS 18571 overall rating and phase shift (ms) of x, z and pitch."""
+    rows = []
+    for label, ser in mod.items():
+        for r in runs:
+            t, tv = ser[r.name][0], vol[r.name][0]
+            span = t <= tv[-1] + 1e-9
+            row = {"set": label, "run": r.name, "severity": r.severity,
+                   "role": roles.get(r.name, "-")}
+            for k, ch in enumerate(CHANNELS):
+                ref = np.interp(t[span], tv, vol[r.name][k + 1])
+                sc = _ISO(jnp.asarray(ser[r.name][k + 1][span]), jnp.asarray(ref))
+                row[f"iso_{ch}"] = float(sc.overall)
+                row[f"shift_{ch}_ms"] = 1e3 * float(sc.shift) * float(t[1] - t[0])
+            rows.append(row)
+    return rows
+
+
+def iso_table(rows: list[dict]) -> str:
+    head = ("| set | severity | runs | ISO x | ISO z | ISO pitch | phase shift x / z / pitch "
+            "(ms, + = model lags) |")
+    out = [head, "|---|---|---|---|---|---|---|"]
+    for label in dict.fromkeys(r["set"] for r in rows):
+        for sev in SEVERITIES:
+            for role in ("fit", "holdout", "all"):
+                sel = [r for r in rows if r["set"] == label and r["severity"] == sev
+                       and (role == "all" or r["role"] == role)]
+                if not sel:
+                    continue
+                m = {k: np.mean([r[k] for r in sel]) for k in sel[0]
+                     if k.startswith(("iso", "shift"))}
+                out.append(f"| {label} | {sev} ({role}) | {len(sel)} | {m['iso_x']:.3f} | "
+                           f"{m['iso_z']:.3f} | {m['iso_pitch']:.3f} | {m['shift_x_ms']:+.1f} / "
+                           f"{m['shift_z_ms']:+.1f} / {m['shift_pitch_ms']:+.1f} |")
+    return "\n".join(out)
+
+
 def plot(vol, mod, runs, path: Path):
     fig, axs = plt.subplots(2, 3, figsize=(13, 7), sharex=True)
     titles = ("head - T1, x (mm, forward)", "head - T1, z (mm, up)", "head pitch (deg)")
@@ -154,7 +201,10 @@ def plot(vol, mod, runs, path: Path):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--nbdl", type=Path, default=Path("experiments/data/nbdl"))
-    ap.add_argument("--out", type=Path, help="write table.md, head_translation.png, run.json")
+    ap.add_argument("--out", type=Path, help="write table.md, head_translation.png, run.json, "
+                    "iso_per_run.csv")
+    ap.add_argument("--fit-result", type=Path, default=FIT,
+                    help="mjx-rider fit result naming the fitted / held-out runs")
     a = ap.parse_args(argv)
     t_start = time.perf_counter()
     model = load("rider")
@@ -185,12 +235,25 @@ def main(argv=None):
     secs = time.perf_counter() - t_start
     print(f"({secs:.0f} s, float64, {jax.devices()[0].platform})")
     if a.out:
+        roles = {}
+        if a.fit_result.exists():
+            roles = {t["name"]: t["role"] for t in json.loads(a.fit_result.read_text())["trials"]}
+        rows = iso_per_run(vol, mod, runs, roles)
+        iso = iso_table(rows)
+        print("\n" + iso)
+        table += ("\nISO/TS 18571 of each channel against the volunteers (0-299 ms), means; fitted "
+                  f"and held-out runs as in {a.fit_result}:\n\n" + iso + "\n")
         a.out.mkdir(parents=True, exist_ok=True)
+        with (a.out / "iso_per_run.csv").open("w", newline="") as f:
+            w = csv.DictWriter(f, fieldnames=list(rows[0]))
+            w.writeheader()
+            w.writerows(rows)
         (a.out / "table.md").write_text(table)
         plot(vol, mod, runs, a.out / "head_translation.png")
         (a.out / "run.json").write_text(json.dumps(provenance.json_clean({
             "argv": sys.argv, "seconds": secs, "environment": provenance.environment_info(),
-            "commit": provenance.git_commit(), "runs": [r.name for r in runs]}), indent=1) + "\n")
+            "commit": provenance.git_commit(), "runs": [r.name for r in runs],
+            "fit_result": str(a.fit_result)}), indent=1) + "\n")
 
 
 if __name__ == "__main__":
