@@ -133,8 +133,9 @@ def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dic
     if not runs:
         log(f"validate: no NBDL runs found ({nbdl_dir}); set --nbdl or ${NBDL_ENV}")
     impact = dynamics.impact_scenarios(model, runs, config.quick)
+    displacement = any(r.head_rel_t1 is not None for r in runs)  # then record qpos too
     impacts, cs = timed("impact batch (NBDL + pulses)", dynamics.run_batch, model, impact, sets,
-                        dynamics.IMPACT_RECORD)
+                        dynamics.IMPACT_RECORD, displacement)
     timings["impact batch compile"] = cs
     paper, cs = timed("paper batch", dynamics.run_batch, model,
                       dynamics.paper_scenarios(model, config.quick), sets,
@@ -143,7 +144,7 @@ def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dic
     per_run = {}
     for label, rs in impacts.items():
         for r, meas in zip(rs, runs):
-            m = dynamics.nbdl_metrics(r, meas)
+            m = dynamics.nbdl_metrics(r, meas, model)
             per_run[(meas.name, label)] = {"severity": meas.severity, **m}
     n = len(runs)
     stab = {}

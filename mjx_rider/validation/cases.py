@@ -77,7 +77,8 @@ def yaw_rows(res: dict) -> list[Row]:
 def nbdl_rows(per_run: dict, label: str) -> list[Row]:
     """Per severity: every run's peak and its time inside the volunteers' range, the mean
     ISO/TS 18571 rating, and the model head's pitch at sled onset (upright, as the
-    volunteers sat: the other rows compare changes from onset and do not see it)."""
+    volunteers sat: the other rows compare changes from onset and do not see it); where the
+    runs carry it, the rating of the head's displacement relative to T1 (information)."""
     rows = []
     for sev, (peak_t, time_t) in T.NBDL_PEAK.items():
         runs = [v for v in per_run.values() if v["severity"] == sev]
@@ -109,6 +110,14 @@ def nbdl_rows(per_run: dict, label: str) -> list[Row]:
                 f"every run in range ({inside(onset, T.NBDL_ONSET)}/{len(onset)})",
                 inside(onset, T.NBDL_ONSET) == len(onset), T.NBDL_ONSET.source),
         ]
+        for ch, axis in (("x", "forward"), ("z", "up")):
+            vals = np.array([r[f"iso18571_{ch}"] for r in runs if f"iso18571_{ch}" in r])
+            if len(vals) == len(runs):  # the runs' displacement files were there
+                rows.append(Row(case, f"ISO/TS 18571 head displacement relative to T1, {ch} "
+                                f"({axis}): mean (min..max)", label,
+                                f"{vals.mean():.3f} ({vals.min():.3f}..{vals.max():.3f})",
+                                f">= {T.ISO_MIN:.2f} (as head pitch)", "info (not fitted)", None,
+                                T.NBDL_DISPLACEMENT_SOURCE))
     return rows
 
 

@@ -15,6 +15,8 @@ import numpy as np
 
 from mjx_rider import batch, metrics, motion_formats, pulses, rollout
 from mjx_rider import scenarios as sc
+from mjx_rider.errors import InputError
+from mjx_rider.iso18571 import iso18571
 from mjx_rider.model import RiderModel
 
 IMPACT_RECORD = 1  # steps: every ms (the NBDL peaks are 12-23 ms apart between severities)
@@ -37,12 +39,53 @@ class NBDLRun(NamedTuple):
     path: Path
     t: np.ndarray  # (L,) s after sled onset, the model's recorded time base from 0
     head_pitch: np.ndarray  # (L,) measured head pitch (deg) on that time base
+    # (L, 2) measured head displacement relative to T1, x and z (mm, the source's axes), where
+    # the folder has ``displacement/nbdl_<sev>_t1_displacement.csv``; else None
+    head_rel_t1: np.ndarray | None = None
+
+
+DISPLACEMENT = "displacement"  # subfolder of T1 x / z displacement per severity
+
+
+def _csv_columns(path: Path) -> dict:
+    """{column: values} of a CSV whose ``#`` lines are comments (a displacement file)."""
+    import csv
+
+    with path.open(newline="") as f:
+        rows = list(csv.reader(line for line in f if not line.startswith("#")))
+    try:
+        a = np.array(rows[1:], float)
+    except ValueError as e:
+        raise InputError(f"{path}: a value is not a number ({e})") from None
+    return {name: a[:, i] for i, name in enumerate(rows[0])}
+
+
+def _head_rel_t1(folder: Path, sev: str, path: Path, cols: dict, t: np.ndarray):
+    """The run's head displacement minus T1's (x, z, mm) on ``t``, or None without a
+    displacement file for ``sev`` (``experiments/nbdl_fit/t1_displacement.py`` writes them)."""
+    f = Path(folder) / DISPLACEMENT / f"nbdl_{sev}_t1_displacement.csv"
+    if not f.exists() or "head_x_disp_mm" not in cols:
+        return None
+    t1 = _csv_columns(f)
+    run = path.stem.rsplit("_", 1)[1]
+    for key in (f"t1_x_disp_mm_{run}", f"t1_z_disp_mm_{run}", "time_s"):
+        if key not in t1:
+            raise InputError(f"{f}: no column {key!r} for {path.name}")
+    t_src = cols["time_s"] - cols["time_s"][0]
+    t_t1 = t1["time_s"] - t1["time_s"][0]
+    n = min(len(t_src), len(t_t1))
+    if np.max(np.abs(t_src[:n] - t_t1[:n])) > 1e-9:
+        raise InputError(f"{f}: time base differs from {path.name}'s")
+    x = cols["head_x_disp_mm"][:n] - t1[f"t1_x_disp_mm_{run}"][:n]
+    z = cols["head_z_disp_mm"][:n] - t1[f"t1_z_disp_mm_{run}"][:n]
+    return np.stack([np.interp(t, t_src[:n], x), np.interp(t, t_src[:n], z)], axis=1)
 
 
 def nbdl_runs(folder: Path, dt: float, limit: int | None = None) -> list[NBDLRun]:
     """The NBDL runs of ``folder`` (``nbdl_<8g|12g>_frontal_<run>.csv``), the measured head
     pitch resampled on the simulation step from sled onset. ``limit``: the first ``limit``
-    runs of each severity (reduced validation)."""
+    runs of each severity (reduced validation). With ``displacement/`` in ``folder``, also the
+    measured head displacement relative to T1 (``NBDLRun.head_rel_t1``)."""
     out = []
     for sev in ("8g", "12g"):
         files = sorted(Path(folder).glob(f"nbdl_{sev}_frontal_*.csv"))
@@ -53,14 +96,17 @@ def nbdl_runs(folder: Path, dt: float, limit: int | None = None) -> list[NBDLRun
                 continue
             t = dt * np.arange(int(np.floor(t_src[-1] / dt)) + 1)
             pitch = np.interp(t, t_src, tab.columns["head_pitch_deg"])
-            out.append(NBDLRun(path.stem, sev, path, t, pitch))
+            rel = _head_rel_t1(folder, sev, path, tab.columns, t)
+            out.append(NBDLRun(path.stem, sev, path, t, pitch, rel))
     return out
 
 
-def run_batch(model: RiderModel, scens, params: dict, record_every: int) -> dict:
+def run_batch(model: RiderModel, scens, params: dict, record_every: int,
+              record_state: bool = False) -> dict:
     """{label: [Run per scenario]} for each parameter set of ``params`` ({label: RiderParams}),
-    all scenarios in one :class:`~mjx_rider.batch.Batch`."""
-    b = batch.make_batch(model, scens, rollout.Settings(record_every=record_every))
+    all scenarios in one :class:`~mjx_rider.batch.Batch` (``record_state``: with ``qpos``)."""
+    b = batch.make_batch(model, scens, rollout.Settings(record_every=record_every,
+                                                        record_state=record_state))
     res = {}
     for label, p in params.items():
         worlds = b.simulate(p)
@@ -97,14 +143,34 @@ def window_mean(run: Run, column: int, t_from: float, t_to: float, absolute: boo
 
 
 _ISO = jax.jit(lambda out, ref: metrics.iso_per_channel(out, ref)[0])
+_ISO_CURVE = jax.jit(iso18571)
 
 
-def nbdl_metrics(run: Run, meas: NBDLRun) -> dict:
+def head_rel_t1(model: RiderModel, qpos: np.ndarray) -> np.ndarray:
+    """(n, 2) x and z (mm, world axes) of the head's centre of mass relative to the ``t1``
+    site at each recorded state (MuJoCo's own ``mj_kinematics``, host side)."""
+    import mujoco
+
+    mj = model.mj
+    d = mujoco.MjData(mj)
+    site = mj.site("t1").id
+    out = np.empty((len(qpos), 2))
+    for k, q in enumerate(np.asarray(qpos)):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(mj, d)
+        rel = d.xipos[model.head_body] - d.site_xpos[site]
+        out[k] = 1e3 * rel[0], 1e3 * rel[2]
+    return out
+
+
+def nbdl_metrics(run: Run, meas: NBDLRun, model: RiderModel | None = None) -> dict:
     """Head pitch peak (deg) and its time (s after onset) over the measured span, and the
     ISO/TS 18571 rating against the measured head pitch (``metrics.iso_per_channel``). The
     measured angles are zeroed at sled onset (SOURCE.md: every run starts at 0), so the model's
     head pitch is taken as its change from the onset sample too (as ``fit --relative-angles``
-    does); ``onset_pitch_deg`` is the model's absolute pitch there."""
+    does); ``onset_pitch_deg`` is the model's absolute pitch there. With ``model``, recorded
+    ``qpos`` and a measured ``head_rel_t1``, also ``iso18571_x`` / ``iso18571_z``: the head's
+    displacement relative to T1, both as changes from onset (:func:`head_rel_t1`)."""
     t0 = float(run.scenario.t[0])
     n_lead = round(-t0 / float(run.out.t[1] - run.out.t[0]))
     L = len(meas.t)
@@ -127,7 +193,26 @@ def nbdl_metrics(run: Run, meas: NBDLRun) -> dict:
         "t": meas.t.tolist(),
         "model_pitch": model_pitch.tolist(),
         "measured_pitch": meas.head_pitch.tolist(),
+        **_displacement_metrics(run, meas, model, n_lead),
     }
+
+
+def _displacement_metrics(run: Run, meas: NBDLRun, model, n_lead: int) -> dict:
+    """ISO/TS 18571 of the head's x and z relative to T1 (changes from sled onset) against the
+    measured ones, where both exist (a displacement file, ``model`` and recorded ``qpos``)."""
+    qpos = np.asarray(run.out.qpos)
+    if meas.head_rel_t1 is None or model is None or qpos.shape[-1] == 0:
+        return {}
+    L = len(meas.t)
+    rel = head_rel_t1(model, qpos[n_lead:n_lead + L])
+    rel = rel - rel[0]
+    out = {}
+    for k, ch in enumerate(("x", "z")):
+        score = _ISO_CURVE(jnp.asarray(rel[:, k]), jnp.asarray(meas.head_rel_t1[:, k]))
+        out[f"iso18571_{ch}"] = float(score.overall)
+        out[f"model_{ch}_mm"] = rel[:, k].tolist()
+        out[f"measured_{ch}_mm"] = meas.head_rel_t1[:, k].tolist()
+    return out
 
 
 def impact_scenarios(model: RiderModel, runs: list[NBDLRun], quick: bool) -> list:

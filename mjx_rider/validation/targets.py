@@ -69,6 +69,9 @@ NBDL_PEAK = {
 # runs). ISO/TS 18571's own classes: > 0.94 excellent, > 0.80 good, > 0.58 fair.
 ISO_MIN = 0.70
 ISO_SOURCE = "ISO/TS 18571 vs each run's head pitch; 0.70: Correia et al. 2021 / issue 10"
+NBDL_DISPLACEMENT_SOURCE = ("ISO/TS 18571 vs each run's head minus T1 displacement (the source's "
+                            "channels, experiments/data/nbdl/displacement/); the model: head "
+                            "centre of mass minus the t1 site")
 # The head's posture at sled onset. The measured angles are zeroed there (SOURCE.md), so the
 # peak and ISO rows compare changes from onset and cannot see a model head that starts bent,
 # e.g. pre-flexed by co-contraction or caught mid-oscillation by a reflex limit cycle, and so
