@@ -99,3 +99,18 @@ def test_model_displacement_rates_one_against_itself_and_less_when_shifted():
     assert m["iso18571_x"] < 0.95 and m["iso18571_z"] < 0.95
     # without a model (or recorded states) the displacement is not rated
     assert "iso18571_x" not in dynamics.nbdl_metrics(run, meas)
+
+
+def test_validate_draws_the_displacement_figure_only_with_the_data(tmp_path):
+    from mjx_rider.validation import report
+
+    t = np.linspace(0.0, 0.3, 301)
+    run = {"severity": "8g", "t": t, "measured_pitch": 0 * t, "model_pitch": 0 * t}
+    with_disp = {**run, **{f"{w}_{c}_mm": 100 * t for w in ("model", "measured")
+                           for c in ("x", "z")}}
+    per_run = {("a", "default"): with_disp, ("b", "default"): {**with_disp, "severity": "12g"}}
+    assert report.plot_nbdl(tmp_path, per_run) == ["nbdl_head_pitch.png",
+                                                    "nbdl_head_displacement.png"]
+    assert (tmp_path / "nbdl_head_displacement.png").stat().st_size > 10_000
+    per_run[("b", "default")] = {**run, "severity": "12g"}  # one run without: no figure
+    assert report.plot_nbdl(tmp_path / ".", per_run) == ["nbdl_head_pitch.png"]

@@ -155,6 +155,11 @@ def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dic
     return _Dynamics(nbdl_dir, runs, impact, impacts, paper, per_run, stab)
 
 
+# per-run time series of the NBDL metrics: for the figures, not the JSON
+_SERIES = ("t", "model_pitch", "measured_pitch", "model_x_mm", "measured_x_mm", "model_z_mm",
+           "measured_z_mm")
+
+
 def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> list:
     """The NBDL, paper-scenario (not in a quick run) and stability rows; their details."""
     from mjx_rider.validation import cases
@@ -170,7 +175,7 @@ def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> l
     rows += cases.stability_rows(d.stab)
     n = len(d.runs)
     details["nbdl"] = {f"{k[0]} {k[1]}": {kk: vv for kk, vv in v.items()
-                                         if kk not in ("t", "model_pitch", "measured_pitch")}
+                                         if kk not in _SERIES}
                        for k, v in d.per_run.items()}
     details["statuses"] = {f"{k[0]} {k[1]}": [int(s) for s in v] for k, v in d.stab.items()}
     details["pulse_scenarios"] = [s.name for s in d.impact[n:]]

@@ -157,7 +157,42 @@ def plot_nbdl(out: Path, per_run: dict) -> list[str]:
     fig.tight_layout()
     fig.savefig(out / "nbdl_head_pitch.png", dpi=110)
     plt.close(fig)
-    return ["nbdl_head_pitch.png"]
+    files = ["nbdl_head_pitch.png"]
+    if all("model_x_mm" in r for r in per_run.values()):
+        files.append(_plot_nbdl_displacement(out, per_run))
+    return files
+
+
+def _plot_nbdl_displacement(out: Path, per_run: dict) -> str:
+    """Head displacement relative to T1 (x, z) of every NBDL run, model against volunteer."""
+    plt = _plt()
+    fig, axs = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
+    colors = {"default": "tab:blue", "passive": "tab:red"}
+    for j, sev in enumerate(("8g", "12g")):
+        for i, ch in enumerate(("x", "z")):
+            ax, seen = axs[i, j], set()
+            for (_, label), r in per_run.items():
+                if r["severity"] != sev:
+                    continue
+                t = 1e3 * np.asarray(r["t"])
+                if label == "default":
+                    ax.plot(t, r[f"measured_{ch}_mm"], color="0.5", lw=0.8,
+                            label=None if "volunteers" in seen else "volunteers")
+                    seen.add("volunteers")
+                lab = None if label in seen else (
+                    "model, passive" if label == "passive" else "model, active")
+                seen.add(label)
+                ax.plot(t, r[f"model_{ch}_mm"], color=colors.get(label, "k"), lw=0.8, label=lab)
+            ax.set_title(f"NBDL {sev}: head - T1, {ch} (mm, {'forward' if ch == 'x' else 'up'})",
+                         fontsize=10)
+            ax.grid(alpha=0.3)
+            if i == 1:
+                ax.set_xlabel("time after sled onset (ms)")
+    axs[0, 0].legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(out / "nbdl_head_displacement.png", dpi=110)
+    plt.close(fig)
+    return "nbdl_head_displacement.png"
 
 
 def plot_runs(out: Path, runs: dict, name: str, title: str) -> list[str]:
