@@ -30,8 +30,9 @@ def test_measured_head_relative_to_t1_is_head_minus_t1_on_the_model_time_base():
     for r in runs:
         assert r.head_rel_t1.shape == (len(r.t), 2)
         # independent read of the same files: the trial's and the displacement file's columns
-        trial = dynamics._csv_columns(r.path)
-        t1 = dynamics._csv_columns(NBDL / "displacement" / f"nbdl_{r.severity}_t1_displacement.csv")
+        trial = dynamics.read_commented_csv(r.path)
+        t1 = dynamics.read_commented_csv(
+            NBDL / "displacement" / f"nbdl_{r.severity}_t1_displacement.csv")
         run = r.name.rsplit("_", 1)[1]
         # the model's 1 ms samples are every other 0.5 ms sample of the source
         want_x = (trial["head_x_disp_mm"] - t1[f"t1_x_disp_mm_{run}"][: len(trial["time_s"])])[::2]

@@ -16,6 +16,7 @@ import pytest
 
 from mjx_rider import measured_scenarios
 from mjx_rider import scenarios as sc
+from mjx_rider.validation.dynamics import read_commented_csv
 from tuning import prepare
 from tuning.trials import load_trial, load_trials
 
@@ -76,20 +77,11 @@ def test_every_run_loads_as_a_t1_scenario(path, caplog):
     np.testing.assert_array_equal(ref.veh_acc, s.veh_acc)
 
 
-def _columns(path):
-    import csv
-
-    with path.open(newline="") as f:
-        rows = list(csv.reader(line for line in f if not line.startswith("#")))
-    a = np.array(rows[1:], float)
-    return {name: a[:, i] for i, name in enumerate(rows[0])}
-
-
 @pytest.mark.parametrize("sev", ["8g", "12g"])
 def test_t1_displacement_files_match_the_runs(sev):
     """``displacement/`` (experiments/nbdl_fit/t1_displacement.py) has T1 x and z for exactly
     the runs of its severity, on each run's own time base, starting at rest."""
-    cols = _columns(NBDL / "displacement" / f"nbdl_{sev}_t1_displacement.csv")
+    cols = read_commented_csv(NBDL / "displacement" / f"nbdl_{sev}_t1_displacement.csv")
     runs = sorted(f.stem.rsplit("_", 1)[1] for f in FILES if f"_{sev}_" in f.name)
     assert sorted(k.rsplit("_", 1)[1] for k in cols if k.startswith("t1_x_")) == runs
     assert sorted(k.rsplit("_", 1)[1] for k in cols if k.startswith("t1_z_")) == runs

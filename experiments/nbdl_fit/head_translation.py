@@ -4,20 +4,22 @@ against volunteers (issue 10: the model's head turns 13-14 ms early; ``rise_rate
 The volunteers' head displacement relative to T1 is the source's head x / z displacement minus
 its T1 x / z displacement (``experiments/data/nbdl/displacement/``, written by
 ``t1_displacement.py`` from the same ARCGen files as the trial CSVs; both in the source's frame,
-mm). The model's is its head centre of mass relative to the ``t1`` site, in the world frame
-(x forward, z up), from sled onset. Each set's means over the 10 runs of each severity: a table
-of both at fixed times, the time each reaches 20 and 50 mm of forward translation with the
-head's rotation at that moment, and a figure. With ``--out``, also the ISO/TS 18571 rating of
-each run's three channels (x, z relative to T1, head pitch; over the volunteer's 0-299 ms, on
-the model's 1 ms samples) with its phase shift (ms, + = the model lags), per run
-(``iso_per_run.csv``) and as means over the fitted and the held-out runs of the adopted NBDL fit
-(``--fit-result``: a ``mjx-rider fit`` result whose ``trials[].role`` names them).
+mm), on the model's 1 ms time base (``validation.dynamics.nbdl_runs``). The model's is its head
+centre of mass relative to the ``t1`` site, in the world frame (x forward, z up), from sled
+onset (``validation.dynamics.head_rel_t1``); ``mjx-rider validate`` rates the same. Each set's
+means over the 10 runs of each severity: a table of both at fixed times, the time each reaches
+20 and 50 mm of forward translation with the head's rotation at that moment, and a figure. With
+``--out``, also the ISO/TS 18571 rating of each run's three channels (x, z relative to T1, head
+pitch; over the volunteer's 0-299 ms, on the model's 1 ms samples) with its phase shift (ms, + =
+the model lags), per run (``iso_per_run.csv``) and as means over the fitted and the held-out
+runs of the adopted NBDL fit (``--fit-result``: a ``mjx-rider fit`` result whose
+``trials[].role`` names them).
 
     python experiments/nbdl_fit/head_translation.py [--nbdl experiments/data/nbdl] [--out DIR]
         [--fit-result FIT_RESULT.json]   (default: the adopted fit's, FIT below)
 
-Float64 on the CPU, 1 ms records; the 8 g and 12 g calibration runs (the 15 g runs are not read).
-"""
+Float64 on the CPU, 1 ms records; the 8 g and 12 g calibration runs (the 15 g runs are not
+read)."""
 
 from __future__ import annotations
 
@@ -37,10 +39,9 @@ import matplotlib  # noqa: E402
 matplotlib.use("Agg")
 import jax.numpy as jnp  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
-import mujoco  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_rider import batch, motion_formats, provenance, rollout  # noqa: E402
+from mjx_rider import batch, provenance, rollout  # noqa: E402
 from mjx_rider import params as rp  # noqa: E402
 from mjx_rider.iso18571 import iso18571  # noqa: E402
 from mjx_rider.model import load  # noqa: E402
@@ -54,63 +55,34 @@ LEVELS_MM = (20.0, 50.0)
 SEVERITIES = ("8g", "12g")
 
 
-def read_columns(path: Path) -> dict:
-    """{column: values} of a CSV whose ``#`` lines are comments (``t1_displacement.py``'s)."""
-    with path.open(newline="") as f:
-        rows = list(csv.reader(line for line in f if not line.startswith("#")))
-    a = np.array(rows[1:], float)
-    return {name: a[:, i] for i, name in enumerate(rows[0])}
-
-
-def volunteer_series(runs, folder: Path) -> dict:
-    """{run name: (t s, head - T1 x mm, head - T1 z mm, head pitch deg)} on the trial's time
-    base; T1's displacement from ``folder/displacement/``."""
-    out = {}
-    for sev in SEVERITIES:
-        path = folder / "displacement" / f"nbdl_{sev}_t1_displacement.csv"
-        if not path.exists():
-            raise SystemExit(f"{path}: missing (python experiments/nbdl_fit/t1_displacement.py)")
-        t1 = read_columns(path)
-        for r in runs:
-            if r.severity != sev:
-                continue
-            run = r.name.rsplit("_", 1)[1]
-            cols = motion_formats.load_t1_motion(r.path).columns
-            t = cols["time_s"] - cols["time_s"][0]
-            n = min(len(t), len(t1["time_s"]))
-            if np.max(np.abs(t1["time_s"][:n] - cols["time_s"][:n])) > 1e-9:
-                raise SystemExit(f"{path}: time base differs from {r.path.name}")
-            out[r.name] = (t[:n], cols["head_x_disp_mm"][:n] - t1[f"t1_x_disp_mm_{run}"][:n],
-                           cols["head_z_disp_mm"][:n] - t1[f"t1_z_disp_mm_{run}"][:n],
-                           cols["head_pitch_deg"][:n])
-    return out
+def volunteer_series(runs) -> dict:
+    """{run name: (t s, head - T1 x mm, head - T1 z mm, head pitch deg)} on the model's time
+    base (``dynamics.nbdl_runs``' ``head_rel_t1``, from the folder's ``displacement/``)."""
+    missing = [r.name for r in runs if r.head_rel_t1 is None]
+    if missing:
+        raise SystemExit(f"no T1 displacement for {missing}: the runs' folder needs "
+                         "displacement/ (python experiments/nbdl_fit/t1_displacement.py)")
+    return {r.name: (r.t, r.head_rel_t1[:, 0], r.head_rel_t1[:, 1], r.head_pitch) for r in runs}
 
 
 def model_series(model, runs, params) -> dict:
     """{set label: {run name: (t s, x mm, z mm, pitch deg)}}: head COM relative to the ``t1``
-    site (world frame) and head pitch, changes from sled onset, native kinematics on the
-    recorded states."""
+    site (world frame; ``dynamics.head_rel_t1``, native kinematics on the recorded states) and
+    head pitch, changes from sled onset."""
     scens = dynamics.impact_scenarios(model, runs, quick=True)[: len(runs)]
     b = batch.make_batch(model, scens, rollout.Settings(record_every=1, record_state=True))
-    mj = model.mj
-    d = mujoco.MjData(mj)
-    head, t1 = model.head_body, mj.site("t1").id
     res = {}
     for label, p in params.items():
         res[label] = {}
         for r, s, (out, st, _) in zip(runs, scens, b.simulate(p)):
             if int(st) != 0:
                 raise SystemExit(f"{label}: {r.name} did not end ok (status {int(st)})")
-            qpos, pitch = np.asarray(out.qpos), np.asarray(out.head)[:, 0]
+            pitch = np.asarray(out.head)[:, 0]
             n0 = round(-float(s.t[0]) / float(out.t[1] - out.t[0]))
-            rel = []
-            for q in qpos[n0:]:
-                d.qpos[:] = q
-                mujoco.mj_kinematics(mj, d)
-                rel.append(d.xipos[head] - d.site_xpos[t1])
-            rel = 1e3 * (np.array(rel) - rel[0])
+            rel = dynamics.head_rel_t1(model, np.asarray(out.qpos)[n0:])
+            rel = rel - rel[0]
             t = np.asarray(out.t)[n0:] - np.asarray(out.t)[n0]
-            res[label][r.name] = (t, rel[:, 0], rel[:, 2], pitch[n0:] - pitch[n0])
+            res[label][r.name] = (t, rel[:, 0], rel[:, 1], pitch[n0:] - pitch[n0])
     return res
 
 
@@ -211,7 +183,7 @@ def main(argv=None):
     runs = dynamics.nbdl_runs(a.nbdl, model.dt)
     if any("15g" in r.name for r in runs):
         raise SystemExit("head_translation.py reads only the 8 g and 12 g calibration runs")
-    vol = volunteer_series(runs, a.nbdl)
+    vol = volunteer_series(runs)
     mod = model_series(model, runs, {"default_params()": rp.default_params(),
                                      "passive_params()": rp.passive_params()})
     lines = ["| set | severity | " + " | ".join(f"{t} ms" for t in TIMES_MS) + " |",

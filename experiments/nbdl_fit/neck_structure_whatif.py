@@ -201,7 +201,7 @@ def main(argv=None):
     runs = dynamics.nbdl_runs(a.nbdl, base.dt)
     if any("15g" in r.name for r in runs):
         raise SystemExit("neck_structure_whatif.py reads only the 8 g and 12 g calibration runs")
-    vol = ht.volunteer_series(runs, a.nbdl)
+    vol = ht.volunteer_series(runs)
     lines = []
     for sev in ht.SEVERITIES:
         names = [r.name for r in runs if r.severity == sev]

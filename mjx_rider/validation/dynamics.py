@@ -47,7 +47,7 @@ class NBDLRun(NamedTuple):
 DISPLACEMENT = "displacement"  # subfolder of T1 x / z displacement per severity
 
 
-def _csv_columns(path: Path) -> dict:
+def read_commented_csv(path: Path) -> dict:
     """{column: values} of a CSV whose ``#`` lines are comments (a displacement file)."""
     import csv
 
@@ -66,7 +66,7 @@ def _head_rel_t1(folder: Path, sev: str, path: Path, cols: dict, t: np.ndarray):
     f = Path(folder) / DISPLACEMENT / f"nbdl_{sev}_t1_displacement.csv"
     if not f.exists() or "head_x_disp_mm" not in cols:
         return None
-    t1 = _csv_columns(f)
+    t1 = read_commented_csv(f)
     run = path.stem.rsplit("_", 1)[1]
     for key in (f"t1_x_disp_mm_{run}", f"t1_z_disp_mm_{run}", "time_s"):
         if key not in t1:
