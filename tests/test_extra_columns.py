@@ -173,8 +173,9 @@ def test_trial_keeps_extra_columns_with_a_note(tmp_path, caplog):
     assert list(tr.extra) == ["chest_band_n"] and np.all(tr.extra["chest_band_n"] == 0.5)
     assert not tr.extra["chest_band_n"].flags.writeable
     assert tr.notes == (
-        f"{p}: note: measured head_x_disp_mm kept in Trial.measured, not fitted (the simulator "
-        "has no head displacement output yet; reference as the file's source gives it)",
+        f"{p}: note: measured head_x_disp_mm kept in Trial.measured, not fitted (fits read head "
+        "angles; reference as the file's source gives it; mjx-rider validate rates the NBDL "
+        "runs' head displacement relative to T1)",
         f"{p}: note: extra column(s) chest_band_n kept in Trial.extra, not used",
     )
     assert [r.getMessage() for r in caplog.records] == list(tr.notes)

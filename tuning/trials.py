@@ -45,8 +45,10 @@ Columns (order free; units as in the names):
   displacement (mm) along x (forward) and z (up) as the trial's source gives it, e.g. the NBDL
   sled runs; that source does not state the reference point or frame (NBDL head displacement
   is usually reported relative to T1 in the sled frame), so check it before using them. They
-  are kept in `Trial.measured` but not fitted (the simulator has no head displacement output
-  yet); loading a trial with them gives a note.
+  are kept in `Trial.measured` but not fitted (fits read head angles); loading a trial with them
+  gives a note. For the NBDL runs the source also gives T1's displacement beside it
+  (`experiments/data/nbdl/displacement/`): `mjx-rider validate` rates the head's displacement
+  relative to T1 from the two.
 - **Extra columns:** a column that is not one of the above is kept in `Trial.extra` (not used
   by the fit) with a note in `Trial.notes`, also printed on stderr ("`<file>: note: ...`",
   naming the file and the columns), when its name is not close to a known column (a `difflib`
@@ -215,8 +217,9 @@ def load_trial(path: str | Path) -> Trial:
     notes = []
     if disp:
         notes.append(
-            f"measured {', '.join(disp)} kept in Trial.measured, not fitted (the simulator has "
-            "no head displacement output yet; reference as the file's source gives it)"
+            f"measured {', '.join(disp)} kept in Trial.measured, not fitted (fits read head "
+            "angles; reference as the file's source gives it; mjx-rider validate rates the NBDL "
+            "runs' head displacement relative to T1)"
         )
     if extra:
         notes.append(f"extra column(s) {', '.join(extra)} kept in Trial.extra, not used")

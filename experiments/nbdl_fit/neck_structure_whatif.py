@@ -183,10 +183,19 @@ def main(argv=None):
     ap.add_argument("--zeta", type=float, default=0.3, help="damping ratio of the shear mode")
     ap.add_argument("--lower", default="-0.022,-0.044",
                     help="shifts of neck_pitch's axis along the neck body's z (m)")
+    ap.add_argument("--write-model", type=Path, metavar="DIR",
+                    help="only write the --lower variants' MJCF (+ meta) into DIR, for "
+                         "`FIT_MODEL=DIR/lower_<dz>.xml bash run.sh ...`")
     ap.add_argument("--chain", choices=["v4_c1yaw"], help="only the 9-dof chain's probe")
     ap.add_argument("--dt", default="0.001,0.00025", help="time steps of the --chain probe (s)")
     a = ap.parse_args(argv)
     t_start = time.perf_counter()
+    if a.write_model:
+        a.write_model.mkdir(parents=True, exist_ok=True)
+        for dz in (float(x) for x in a.lower.split(",") if x):
+            m, label, _ = lower_hinge_model(a.write_model, dz)
+            print(f"{m.path} ({label})")
+        return
     if a.chain:
         lines = v4_probe(a.nbdl, [float(x) for x in a.dt.split(",")])
         head = ("| run | dt | set | status | fails at (from onset) | pitch joints (deg) at "

@@ -65,6 +65,10 @@ FIT_OBJ=${FIT_OBJ:-tracking_rms=1,activation_ripple=30}
 fit_args=(--trials "${trials[@]}" --holdout "${HOLDOUT[@]}" --relative-angles
           --spec "${FIT_SPEC:-$here/spec_nbdl.json}" --lead-in "${FIT_LEAD_IN:-0.5}" --record-every 2 --seed 0
           --no-progress --objective "$FIT_OBJ")
+# FIT_MODEL: an MJCF file (with its _meta.json) instead of the shipped rider, for every step
+model_args=()
+[ -n "${FIT_MODEL:-}" ] && model_args=(--model "$FIT_MODEL")
+fit_args+=("${model_args[@]}")
 # each scenario weighed by 1 / ZN's objective and the search started at the ZN gains: the sled,
 # which no gain set can hold (its flexors are too weak: experiments/README.md), would otherwise
 # drown the circle and the braking sled (a 12 x 15 CPU run without them: circle worse than ZN)
@@ -76,7 +80,7 @@ OBJ=${OBJ:-upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2,activat
   nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader 2>/dev/null || true
   "$py" -c "import jax, mujoco; print('jax', jax.__version__, 'mujoco', mujoco.__version__, jax.devices())"
   git -C "$root" rev-parse HEAD 2>/dev/null || true
-  echo "POP=$POP GENS=$GENS STEPS=$STEPS TPOP=$TPOP TGENS=$TGENS QUICK=${QUICK:-0}"
+  echo "POP=$POP GENS=$GENS STEPS=$STEPS TPOP=$TPOP TGENS=$TGENS QUICK=${QUICK:-0} FIT_MODEL=${FIT_MODEL:-}"
 } > "$out/environment.txt" 2>&1
 
 run() {  # name default_limit command...
@@ -98,7 +102,7 @@ tune_step() {  # name base_variant spec
   run "$name" 420 mjx_rider tune --method cmaes --spec "$spec" --base "$out/$variant.json" \
     --scenarios sled,circle,braking_0.4g --objective "$OBJ" --popsize "$TPOP" \
     --generations "$TGENS" --seed 0 --no-progress $TUNE_FLAGS "${tune_extra[@]}" \
-    "${resume[@]}" --out "$out/$name"
+    "${model_args[@]}" "${resume[@]}" --out "$out/$name"
 }
 
 for s in "${steps[@]}"; do
@@ -116,7 +120,7 @@ for s in "${steps[@]}"; do
       for v in paper recruit physio; do
         [ -f "$out/tune-$v/result.json" ] || continue
         run "validate-$v" 300 mjx_rider validate --params "$out/tune-$v/result.json" \
-          --nbdl "$data" "${q[@]}" --out "$out/validate_$v" --force
+          --nbdl "$data" "${q[@]}" "${model_args[@]}" --out "$out/validate_$v" --force
       done ;;
     *) echo "unknown step $s" >&2; exit 2 ;;
   esac
