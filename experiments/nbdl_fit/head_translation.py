@@ -17,6 +17,7 @@ runs of the adopted NBDL fit (``--fit-result``: a ``mjx-rider fit`` result whose
 
     python experiments/nbdl_fit/head_translation.py [--nbdl experiments/data/nbdl] [--out DIR]
         [--fit-result FIT_RESULT.json]   (default: the adopted fit's, FIT below)
+        [--model FILE.xml] [--params LABEL=FILE.json ...]
 
 Float64 on the CPU, 1 ms records; the 8 g and 12 g calibration runs (the 15 g runs are not
 read)."""
@@ -177,15 +178,26 @@ def main(argv=None):
                     "iso_per_run.csv")
     ap.add_argument("--fit-result", type=Path, default=FIT,
                     help="mjx-rider fit result naming the fitted / held-out runs")
+    ap.add_argument("--params", action="append", default=[], metavar="LABEL=FILE.json",
+                    help="parameter sets to show instead of default_params() and "
+                         "passive_params() (a params file or a fit / tune result; repeatable)")
+    ap.add_argument("--model", default="rider", help="rider model: a name or an MJCF file")
     a = ap.parse_args(argv)
     t_start = time.perf_counter()
-    model = load("rider")
+    model = load(a.model)
     runs = dynamics.nbdl_runs(a.nbdl, model.dt)
     if any("15g" in r.name for r in runs):
         raise SystemExit("head_translation.py reads only the 8 g and 12 g calibration runs")
     vol = volunteer_series(runs)
-    mod = model_series(model, runs, {"default_params()": rp.default_params(),
-                                     "passive_params()": rp.passive_params()})
+    sets = {"default_params()": rp.default_params(), "passive_params()": rp.passive_params()}
+    if a.params:
+        sets = {}
+        for item in a.params:
+            label, sep, path = item.partition("=")
+            if not sep:
+                raise SystemExit(f"--params {item!r}: expected LABEL=FILE.json")
+            sets[label] = rp.load(path)
+    mod = model_series(model, runs, sets)
     lines = ["| set | severity | " + " | ".join(f"{t} ms" for t in TIMES_MS) + " |",
              "|---|---|" + "---|" * len(TIMES_MS)]
     reach_lines = ["| set | severity | " + " | ".join(
