@@ -148,7 +148,9 @@ _ISO_CURVE = jax.jit(iso18571)
 
 def head_rel_t1(model: RiderModel, qpos: np.ndarray) -> np.ndarray:
     """(n, 2) x and z (mm, world axes) of the head's centre of mass relative to the ``t1``
-    site at each recorded state (MuJoCo's own ``mj_kinematics``, host side)."""
+    site at each recorded state (MuJoCo's own ``mj_kinematics``, host side). The head body's
+    centre of mass of the MJCF: a helmet given as parameters (``RiderParams.helmet_mass``) does
+    not move it here."""
     import mujoco
 
     mj = model.mj
