@@ -42,8 +42,8 @@ import jax.numpy as jnp  # noqa: E402
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from mjx_rider import batch, provenance, rollout  # noqa: E402
 from mjx_rider import params as rp  # noqa: E402
+from mjx_rider import provenance  # noqa: E402
 from mjx_rider.iso18571 import iso18571  # noqa: E402
 from mjx_rider.model import load  # noqa: E402
 from mjx_rider.validation import dynamics  # noqa: E402
@@ -71,18 +71,19 @@ def model_series(model, runs, params) -> dict:
     site (world frame; ``dynamics.head_rel_t1``, native kinematics on the recorded states) and
     head pitch, changes from sled onset."""
     scens = dynamics.impact_scenarios(model, runs, quick=True)[: len(runs)]
-    b = batch.make_batch(model, scens, rollout.Settings(record_every=1, record_state=True))
+    worlds, _ = dynamics.run_batch(model, scens, params, record_every=1, record_state=True)
     res = {}
-    for label, p in params.items():
+    for label, ws in worlds.items():
         res[label] = {}
-        for r, s, (out, st, _) in zip(runs, scens, b.simulate(p)):
-            if int(st) != 0:
-                raise SystemExit(f"{label}: {r.name} did not end ok (status {int(st)})")
-            pitch = np.asarray(out.head)[:, 0]
-            n0 = round(-float(s.t[0]) / float(out.t[1] - out.t[0]))
-            rel = dynamics.head_rel_t1(model, np.asarray(out.qpos)[n0:])
+        for r, w in zip(runs, ws):
+            if w.status != 0:
+                raise SystemExit(f"{label}: {r.name} did not end ok (status {int(w.status)})")
+            out = w.out
+            pitch = out.head[:, 0]
+            n0 = round(-float(w.scenario.t[0]) / float(out.t[1] - out.t[0]))
+            rel = dynamics.head_rel_t1(model, out.qpos[n0:])
             rel = rel - rel[0]
-            t = np.asarray(out.t)[n0:] - np.asarray(out.t)[n0]
+            t = out.t[n0:] - out.t[n0]
             res[label][r.name] = (t, rel[:, 0], rel[:, 1], pitch[n0:] - pitch[n0])
     return res
 

@@ -58,7 +58,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import head_translation as ht  # noqa: E402
 from rise_rate import features  # noqa: E402
 
-from mjx_rider import batch, chin_contact, provenance, rollout  # noqa: E402
+from mjx_rider import chin_contact, provenance, rollout  # noqa: E402
 from mjx_rider import params as rp  # noqa: E402
 from mjx_rider.model import load, models_dir  # noqa: E402
 from mjx_rider.validation import dynamics  # noqa: E402
@@ -138,17 +138,18 @@ def v4_probe(runs, dts) -> list[str]:
                 m = v4_model(Path(tmp), dt)
                 run = [r for r in dynamics.nbdl_runs(runs, m.dt) if r.severity == "8g"][:1]
                 scen = dynamics.impact_scenarios(m, run, quick=True)[:1]
-                b = batch.make_batch(m, scen, rollout.Settings(record_every=1))
-                for label, p in (("passive_params()", rp.passive_params()),
-                                 ("default_params()", rp.default_params())):
-                    ((out, st, fs),) = b.simulate(p)
+                sets = {"passive_params()": rp.passive_params(),
+                        "default_params()": rp.default_params()}
+                worlds, _ = dynamics.run_batch(m, scen, sets, record_every=1)
+                for label, (w,) in worlds.items():
+                    fs = int(w.fail_step)
                     n0 = round(-float(scen[0].t[0]) / m.dt)
-                    k = min(n0, int(fs) - 1) if int(fs) >= 0 else n0
-                    ang = np.asarray(out.neck_angles)[k]
-                    t_fail = "-" if int(fs) < 0 else f"{(int(fs) - n0) * m.dt * 1e3:+.0f} ms"
+                    k = min(n0, fs - 1) if fs >= 0 else n0
+                    ang = w.out.neck_angles[k]
+                    t_fail = "-" if fs < 0 else f"{(fs - n0) * m.dt * 1e3:+.0f} ms"
                     out_lines.append(
                         f"| {run[0].name} | {1e3 * dt:g} ms | {label} | "
-                        f"{['ok', 'diverged', 'non-finite'][int(st)]} | {t_fail} | "
+                        f"{rollout.STATUS[int(w.status)]} | {t_fail} | "
                         + ", ".join(f"{d} {a:.1f}" for d, a in zip(m.neck_dofs, ang)
                                     if d.endswith("pitch")) + " |")
     finally:

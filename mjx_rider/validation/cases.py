@@ -195,13 +195,11 @@ def oscillation(run, steady: float = 0.5) -> tuple[float, str]:
     """:func:`ripple` about each window's straight line (``metrics.detrended_peak_to_peak``):
     the largest swing of any group or roller side over the same steady windows, without the
     drift of an activation still settling; with the window and channel where it is largest."""
-    out = dynamics.as_jax(run.out)
-    t0 = float(run.scenario.t[0])
-    acts = jnp.concatenate([out.activation, out.activation_side], axis=-1)
+    acts = jnp.concatenate([run.out.activation, run.out.activation_side], axis=-1)
     worst, where = -np.inf, ""
     for a, b, label in steady_windows(run.scenario, steady):
-        mask = (np.asarray(run.out.t) + t0 <= b - 1e-9 + metrics.T_TOL).astype(float)
-        ws = metrics.steady_window(out, metrics.window(out, a, t0, mask), steady)
+        out, w, _ = dynamics.window(run, a, b - 1e-9)  # the windows ripple's summaries rate
+        ws = metrics.steady_window(out, w, steady)
         for i, c in enumerate(metrics.CHANNELS):
             v = float(metrics.detrended_peak_to_peak(acts[:, i], ws, out.t))
             if np.isfinite(v) and v > worst:

@@ -60,13 +60,19 @@ def read_commented_csv(path: Path) -> dict:
     return {name: a[:, i] for i, name in enumerate(rows[0])}
 
 
-def _head_rel_t1(folder: Path, sev: str, path: Path, cols: dict, t: np.ndarray):
-    """The run's head displacement minus T1's (x, z, mm) on ``t``, or None without a
-    displacement file for ``sev`` (``experiments/nbdl_fit/t1_displacement.py`` writes them)."""
+def _t1_displacement(folder: Path, sev: str) -> tuple[Path, dict] | None:
+    """``(path, columns)`` of the severity's T1 displacement file, or None without one
+    (``experiments/nbdl_fit/t1_displacement.py`` writes them)."""
     f = Path(folder) / DISPLACEMENT / f"nbdl_{sev}_t1_displacement.csv"
-    if not f.exists() or "head_x_disp_mm" not in cols:
+    return (f, read_commented_csv(f)) if f.exists() else None
+
+
+def _head_rel_t1(t1_file: tuple[Path, dict] | None, path: Path, cols: dict, t: np.ndarray):
+    """The run's head displacement minus T1's (x, z, mm) on ``t``, or None without a
+    displacement file (``t1_file``: :func:`_t1_displacement`'s) or head displacement columns."""
+    if t1_file is None or "head_x_disp_mm" not in cols:
         return None
-    t1 = read_commented_csv(f)
+    f, t1 = t1_file
     run = path.stem.rsplit("_", 1)[1]
     for key in (f"t1_x_disp_mm_{run}", f"t1_z_disp_mm_{run}", "time_s"):
         if key not in t1:
@@ -89,6 +95,7 @@ def nbdl_runs(folder: Path, dt: float, limit: int | None = None) -> list[NBDLRun
     out = []
     for sev in ("8g", "12g"):
         files = sorted(Path(folder).glob(f"nbdl_{sev}_frontal_*.csv"))
+        t1_file = _t1_displacement(folder, sev) if files else None
         for path in files[:limit]:
             tab = motion_formats.load_t1_motion(path)
             t_src = tab.columns["time_s"] - tab.columns["time_s"][0]
@@ -96,7 +103,7 @@ def nbdl_runs(folder: Path, dt: float, limit: int | None = None) -> list[NBDLRun
                 continue
             t = dt * np.arange(int(np.floor(t_src[-1] / dt)) + 1)
             pitch = np.interp(t, t_src, tab.columns["head_pitch_deg"])
-            rel = _head_rel_t1(folder, sev, path, tab.columns, t)
+            rel = _head_rel_t1(t1_file, path, tab.columns, t)
             out.append(NBDLRun(path.stem, sev, path, t, pitch, rel))
     return out
 
@@ -120,26 +127,29 @@ def as_jax(out):
     return jax.tree_util.tree_map(jnp.asarray, out)
 
 
-def window_summary(run: Run, t_from: float = 0.0, t_to: float | None = None) -> dict:
-    """``metrics.summary`` of the event (scenario time in [t_from, t_to]) as floats."""
+def window(run: Run, t_from: float = 0.0, t_to: float | None = None):
+    """``(out, w, t0)``: the run's outputs as JAX arrays, the 0/1 weights of scenario time in
+    [t_from, t_to] (``metrics.window``) and the scenario's start time."""
     out = as_jax(run.out)
     t0 = float(run.scenario.t[0])
     mask = None
     if t_to is not None:
         mask = (np.asarray(run.out.t) + t0 <= t_to + metrics.T_TOL).astype(float)
-    w = metrics.window(out, t_from, t0, mask)
+    return out, metrics.window(out, t_from, t0, mask), t0
+
+
+def window_summary(run: Run, t_from: float = 0.0, t_to: float | None = None) -> dict:
+    """``metrics.summary`` of the event (scenario time in [t_from, t_to]) as floats."""
+    out, w, t0 = window(run, t_from, t_to)
     return {k: float(v) for k, v in metrics.summary(out, w, t_offset=t0).items()}
 
 
 def window_mean(run: Run, column: int, t_from: float, t_to: float, absolute: bool = False):
     """Mean over [t_from, t_to] (scenario time) of head angle ``column`` (deg; |.| if
     ``absolute``): ``metrics.wmean`` on the window."""
-    out = as_jax(run.out)
-    t0 = float(run.scenario.t[0])
-    mask = (np.asarray(run.out.t) + t0 <= t_to + metrics.T_TOL).astype(float)
+    out, w, _ = window(run, t_from, t_to)
     x = out.head[:, column]
-    return float(metrics.wmean(jnp.abs(x) if absolute else x, metrics.window(out, t_from, t0,
-                                                                               mask)))
+    return float(metrics.wmean(jnp.abs(x) if absolute else x, w))
 
 
 _ISO = jax.jit(lambda out, ref: metrics.iso_per_channel(out, ref)[0])
