@@ -90,6 +90,11 @@ def _parse(argv):
     ap.add_argument("--tau-d", type=float, default=0.0,
                     help="PID derivative filter (s) of truth and fit (0: none, as the paper; "
                          "experiments/delay_zigzag.py shows why >0 helps a gradient fit the delay)")
+    ap.add_argument("--bounds", choices=("spec", "truth"), default="spec",
+                    help="spec: tuning.spec's gain bounds (KP/KI/KD_BOUNDS); truth: every gain "
+                         "and time constant in a range around its true value (bounds_around): "
+                         "the calibrated gains sit at 94-99 %% of the spec's kp and ki ranges, "
+                         "where the sigmoid map is flat")
     ap.add_argument("--resume", action="store_true",
                     help="continue the fits in --out/identifiability_runs_<case> (default: fresh)")
     a = ap.parse_args(argv)
@@ -125,6 +130,29 @@ def free_entries(case: str):
                 Free(f"{loop}.kd", *KD_BOUNDS)]
     return (*out, Free("delay", 0.0, 0.12), Free("tau_act", 0.002, 0.05, log=True),
             Free("tau_deact", 0.01, 0.2, log=True))
+
+
+AROUND_LOG = 5.0  # --bounds truth: log-mapped entries in [true / 5, true * 5]
+AROUND_LIN = 3.0  # linear ones with a lower bound of 0 in [0, 3 true]
+
+
+def bounds_around(entries, true):
+    """``entries`` with each gain's and time constant's bounds moved around its true value
+    (``--bounds truth``): log-mapped ones to ``[true / AROUND_LOG, true * AROUND_LOG]``, linear
+    ones from 0 to ``AROUND_LIN * true``, so the truth sits mid-range in the fit's coordinate
+    (log: at its centre; linear: at a third) whatever the calibration put it at. The delay keeps
+    its physiological [0, 0.12] s. A true value of 0 keeps the entry's bounds."""
+    import dataclasses
+
+    out = []
+    for e, t in zip(entries, true, strict=True):
+        if e.name == "delay" or t <= 0:
+            out.append(e)
+        elif e.log:
+            out.append(dataclasses.replace(e, lo=float(t) / AROUND_LOG, hi=float(t) * AROUND_LOG))
+        else:
+            out.append(dataclasses.replace(e, lo=0.0, hi=float(t) * AROUND_LIN))
+    return tuple(out)
 
 
 def scenarios(dt: float, case: str):
@@ -236,13 +264,16 @@ def setup(a: argparse.Namespace) -> Study:
     from tuning.spec import Free, ParamSpec
 
     out = Path(a.out)
-    tag = a.case + (f"_taud{a.tau_d * 1e3:g}ms" if a.tau_d else "")
+    tag = (a.case + (f"_taud{a.tau_d * 1e3:g}ms" if a.tau_d else "")
+           + ("_around" if a.bounds == "truth" else ""))
     runs = out / f"identifiability_runs_{tag}"
     (runs / "trials").mkdir(parents=True, exist_ok=True)
     model = M.load("rider")
     settings = rollout.Settings(record_every=a.record_every)
     truth = truth_params(a.tau_d, a.case)
     base_spec = ParamSpec(free_entries(a.case), base=truth)
+    if a.bounds == "truth":
+        base_spec = ParamSpec(bounds_around(base_spec.free, base_spec.values(truth)), base=truth)
     true, start = start_values(base_spec, truth)
     spec = ParamSpec(tuple(Free(e.name, e.lo, e.hi, float(x), e.spread, e.log)
                            for e, x in zip(base_spec.free, start, strict=True)), base=truth)
@@ -301,11 +332,13 @@ def trial_data(st: Study) -> Data:
 def _parameter_rows(st: Study, data: Data, results: dict) -> list:
     """The table of fitted against true values, one row per free parameter."""
     true, start = st.true, st.start
-    rows = ["| parameter | true | start | info. std | " + " | ".join(
+    rows = ["| parameter | bounds | true | start | info. std | " + " | ".join(
         f"{m} fitted | {m} rel. err | {m} std" for m in results) + " |",
-        "|---|---|---|---|" + "---|---|---|" * len(results)]
+        "|---|---|---|---|---|" + "---|---|---|" * len(results)]
+    lo, hi = st.spec.lower, st.spec.upper
     for i, n in enumerate(st.spec.names):
-        cells = [n, f"{true[i]:.4g}", f"{start[i]:.4g}", f"{data.info_std[i]:.3g}"]
+        cells = [n, f"[{lo[i]:.4g}, {hi[i]:.4g}]", f"{true[i]:.4g}", f"{start[i]:.4g}",
+                 f"{data.info_std[i]:.3g}"]
         for m in results:
             r = results[m]["report"]
             rel = r.values[i] / true[i] - 1 if true[i] else float("nan")
@@ -314,8 +347,40 @@ def _parameter_rows(st: Study, data: Data, results: dict) -> list:
     return rows
 
 
-def _summary_rows(st: Study, results: dict) -> list:
-    """The table of the methods: times, loss, tracking RMS and ISO rating, worst error."""
+REACH = 1.05  # "converged": the best loss within 5 % of the loss at the truth
+
+
+def time_to_loss(history_csv: Path, target: float, offset: float) -> float | None:
+    """Wall seconds from the start of the fit call until the search's best loss so far first
+    reached ``target``: ``offset`` (the call's time before its search loop) plus that row's
+    ``elapsed_s`` in the search's ``history.csv`` (None if never)."""
+    import csv
+
+    with open(history_csv, newline="") as f:
+        for row in csv.DictReader(f):
+            if float(row["best_so_far"]) <= target:
+                return offset + float(row["elapsed_s"])
+    return None
+
+
+def truth_loss(st: Study, data: Data) -> float:
+    """The fit's loss (tracking_rms, smooth) at the true parameters on the noisy trials: what a
+    perfect fit scores. Evaluated after the fits, so that its compile warms none of theirs."""
+    import numpy as np
+
+    from tuning.fit import _losses
+    from tuning.prepare import prepare_trial
+
+    prep = [prepare_trial(st.model, t, st.settings, data.lead_in) for t in data.trials
+            if t.name in data.fit_names]
+    loss_batch, _ = _losses(st.base_spec, st.model, prep, st.settings)
+    z = np.asarray(st.base_spec.from_params(st.truth), np.float64)[None]
+    return float(np.asarray(loss_batch(z))[0])
+
+
+def _summary_rows(st: Study, results: dict, truth_loss: float | None = None) -> list:
+    """The table of the methods: times, loss (and, given the loss at the truth, the wall time
+    to within REACH of it), tracking RMS and ISO rating, worst error."""
     import numpy as np
 
     true = st.true
@@ -323,22 +388,29 @@ def _summary_rows(st: Study, results: dict) -> list:
     def f3(x):
         return "-" if x is None or not np.isfinite(x) else f"{x:.3f}"
 
-    summ = ["| method | wall (s) | search (s) | loss (deg) | fit RMS (deg) | fit ISO | "
-            "hold-out RMS (deg) | hold-out ISO | max rel. error |",
-            "|---|---|---|---|---|---|---|---|---|"]
+    target = None if truth_loss is None else REACH * truth_loss
+    summ = ["| method | wall (s) | search (s) | loss (deg) | "
+            + ("" if target is None else f"wall to loss <= {target:.3f} (s) | ")
+            + "fit RMS (deg) | fit ISO | hold-out RMS (deg) | hold-out ISO | max rel. error |",
+            "|---|---|---|---|" + ("" if target is None else "---|") + "---|---|---|---|---|"]
     for m in results:
         r = results[m]["report"]
         fit_s, held = r.summary.get("fit", {}), r.summary.get("holdout", {})
         rel = np.abs(r.values / np.where(true == 0, np.nan, true) - 1)
+        reach = ""
+        if target is not None:
+            t = time_to_loss(st.runs / m / "search" / "history.csv", target,
+                             results[m]["elapsed_s"] - r.timings.get("search_s", 0.0))
+            reach = ("not reached" if t is None else f"{t:.1f}") + " | "
         summ.append(f"| {m} | {results[m]['elapsed_s']:.0f} | "
-                    f"{r.timings.get('search_s', float('nan')):.0f} | {f3(r.loss)} | "
+                    f"{r.timings.get('search_s', float('nan')):.0f} | {f3(r.loss)} | {reach}"
                     f"{f3(fit_s.get('rms_deg'))} | {f3(fit_s.get('iso'))} | "
                     f"{f3(held.get('rms_deg'))} | {f3(held.get('iso'))} | "
                     f"{np.nanmax(rel):.1%} |")
     return summ
 
 
-def report_text(st: Study, data: Data, results: dict) -> str:
+def report_text(st: Study, data: Data, results: dict, truth_loss: float | None = None) -> str:
     """The Markdown report of the fits so far."""
     import jax
 
@@ -359,7 +431,12 @@ def report_text(st: Study, data: Data, results: dict) -> str:
         "from the Gauss-Newton information matrix at the truth (what the data can resolve); "
         "'std': the uncertainty the method reports (gradient, lm: curvature at its optimum; "
         "cmaes: final search spread).", "",
-        *_parameter_rows(st, data, results), "", *_summary_rows(st, results), "",
+        *_parameter_rows(st, data, results), "", *_summary_rows(st, results, truth_loss), "",
+        *([] if truth_loss is None else [
+            f"Loss at the truth (the true parameters on these noisy trials): {truth_loss:.4f} "
+            f"deg. 'wall to loss': seconds from the start of the fit call (compiles included) "
+            f"until the search's best loss so far is within {REACH - 1:.0%} of it (from the "
+            "search's history.csv).", ""]),
         f"Settings: gradient {a.steps} Adam steps from {a.starts} start(s) in one batched call, "
         f"lr {a.lr} x {a.lr_decay}^k; lm at most {a.lm_steps} Levenberg-Marquardt iterations "
         f"from {a.lm_starts} start(s) (2 x {st.spec.dim} secants and as many damping "
@@ -369,12 +446,12 @@ def report_text(st: Study, data: Data, results: dict) -> str:
     ])
 
 
-def write_report(st: Study, data: Data, results: dict) -> str:
+def write_report(st: Study, data: Data, results: dict, truth_loss: float | None = None) -> str:
     """Write ``identifiability_<tag>.md`` and ``.json`` into ``--out``; return the Markdown."""
     from mjx_rider import params as rp
     from mjx_rider.provenance import json_clean
 
-    text = report_text(st, data, results)
+    text = report_text(st, data, results, truth_loss)
     out, tag = st.out, st.tag
     out.mkdir(parents=True, exist_ok=True)
     (out / f"identifiability_{tag}.md").write_text(text)
@@ -383,7 +460,9 @@ def write_report(st: Study, data: Data, results: dict) -> str:
         "start": st.start.tolist(), "information_std": data.info_std.tolist(),
         "methods": {m: {"elapsed_s": v["elapsed_s"], **v["report"].to_dict()}
                     for m, v in results.items()},
-        "params_true": rp.to_dict(st.truth),
+        "params_true": rp.to_dict(st.truth), "bounds": st.args.bounds,
+        "lower": st.spec.lower.tolist(), "upper": st.spec.upper.tolist(),
+        "truth_loss": truth_loss,
     }), indent=1, allow_nan=False) + "\n")
     return text
 
@@ -418,6 +497,8 @@ def fit_all(st: Study, data: Data, methods: list) -> str:
         results[method] = {"report": rep, "elapsed_s": elapsed}
         print(rep.table(), flush=True)
         text = write_report(st, data, results)  # after each method: a later one may be cut off
+    if results:
+        text = write_report(st, data, results, truth_loss(st, data))
     return text
 
 
