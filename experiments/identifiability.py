@@ -95,6 +95,10 @@ def _parse(argv):
                          "and time constant in a range around its true value (bounds_around): "
                          "the calibrated gains sit at 94-99 %% of the spec's kp and ki ranges, "
                          "where the sigmoid map is flat")
+    ap.add_argument("--timestep", type=float, default=None,
+                    help="the MJCF's time step replaced (s; default its 1 ms). Pair 0.00025 with "
+                         "--record-every 20 to keep the 5 ms loss time base "
+                         "(experiments/yaw_chatter.py: the active neck is converged at 0.25 ms)")
     ap.add_argument("--resume", action="store_true",
                     help="continue the fits in --out/identifiability_runs_<case> (default: fresh)")
     a = ap.parse_args(argv)
@@ -265,10 +269,11 @@ def setup(a: argparse.Namespace) -> Study:
 
     out = Path(a.out)
     tag = (a.case + (f"_taud{a.tau_d * 1e3:g}ms" if a.tau_d else "")
-           + ("_around" if a.bounds == "truth" else ""))
+           + ("_around" if a.bounds == "truth" else "")
+           + (f"_dt{a.timestep * 1e3:g}ms" if a.timestep else ""))
     runs = out / f"identifiability_runs_{tag}"
     (runs / "trials").mkdir(parents=True, exist_ok=True)
-    model = M.load("rider")
+    model = M.load("rider", timestep=a.timestep)
     settings = rollout.Settings(record_every=a.record_every)
     truth = truth_params(a.tau_d, a.case)
     base_spec = ParamSpec(free_entries(a.case), base=truth)

@@ -121,3 +121,15 @@ def format_moments(moments: dict[str, float]) -> str:
     rows = ["| direction | max isometric moment (N m) |", "|---|---|"]
     rows += [f"| {k.replace('_', ' ')} | {v:.1f} |" for k, v in moments.items()]
     return "\n".join(rows)
+
+
+def load_experiment(name: str, module_name: str | None = None):
+    """``experiments/<name>.py`` imported as a module (the scripts are not installed)."""
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "experiments" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(module_name or f"experiment_{name}", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod

@@ -2,23 +2,17 @@
 and the wall time to a target loss read from a search's history.csv. No rollouts."""
 
 import csv
-import importlib.util
-from pathlib import Path
 
 import numpy as np
 import pytest
+from _helpers import load_experiment
 
 from tuning.spec import ParamSpec
-
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "identifiability.py"
 
 
 @pytest.fixture(scope="module")
 def ident():
-    spec = importlib.util.spec_from_file_location("identifiability_study", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_experiment("identifiability")
 
 
 def test_bounds_around_put_the_truth_mid_range(ident):

@@ -1,22 +1,16 @@
 """experiments/yaw_chatter.py's measures: the period-2 content of a series and the MJCF it
 writes for validate. No rollouts."""
 
-import importlib.util
-from pathlib import Path
 
 import mujoco
 import numpy as np
 import pytest
-
-SCRIPT = Path(__file__).resolve().parents[1] / "experiments" / "yaw_chatter.py"
+from _helpers import load_experiment
 
 
 @pytest.fixture(scope="module")
 def yc():
-    spec = importlib.util.spec_from_file_location("yaw_chatter_study", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+    return load_experiment("yaw_chatter")
 
 
 def test_step_component_reads_a_period_two_oscillation(yc):
