@@ -16,12 +16,13 @@ case's 0.3 / 0.6 s with ``--short``), recorded every step, float64, for
   committed model). The MJCF is not changed; the values go into the loaded ``MjModel``.
 
 Per run: the largest step-to-step component of each neck joint's angle, ``max_k |x_k - (x_{k-1}
-+ 2 x_k + x_{k+1}) / 4|`` (deg; a smooth curve gives ~0, a pure period-2 oscillation its
-amplitude), the head pitch's extreme, and for the truth the RMS pitch difference (deg, on the
-5 ms loss time base from sled onset) of rollouts with delays 30.25-32 ms against the 30 ms one:
-the tracking loss's ripple in the delay that the identifiability fits see. ``--write-model DIR``
-writes ``rider_yaw_armature.xml`` (+ meta) with the largest ``--armature`` for
-``mjx-rider validate --model``. Writes ``yaw_chatter.md`` / ``.json``. CPU: ~1-2 min.
++ 2 x_k + x_{k+1}) / 4|`` (deg, ``mjx_rider.metrics.period_two``; a smooth curve gives ~0, a
+pure period-2 oscillation its amplitude), the head pitch's extreme, and for the truth the RMS
+pitch difference (deg, on the 5 ms loss time base from sled onset) of rollouts with delays
+30.25-32 ms against the 30 ms one: the tracking loss's ripple in the delay that the
+identifiability fits see. ``--write-model DIR`` writes ``rider_yaw_armature.xml`` (+ meta) with
+the largest ``--armature`` for ``mjx-rider validate --model``. Writes ``yaw_chatter.md`` /
+``.json``. CPU: ~1-2 min.
 """
 
 from __future__ import annotations
@@ -57,15 +58,6 @@ def _parse(argv):
     return ap.parse_args(argv)
 
 
-def step_component(x):
-    """``max_k |x_k - (x_{k-1} + 2 x_k + x_{k+1}) / 4|`` along axis 0: the period-2 content."""
-    import numpy as np
-
-    x = np.asarray(x, np.float64)
-    r = x[1:-1] - 0.25 * (x[:-2] + 2.0 * x[1:-1] + x[2:])
-    return np.max(np.abs(r), axis=0)
-
-
 def with_armature(model, armature: float):
     """A copy of ``model`` whose MjModel has ``armature`` on the two yaw hinges."""
     import copy
@@ -94,7 +86,7 @@ def measure(model, short: bool) -> dict:
     import jax.numpy as jnp
     import numpy as np
 
-    from mjx_rider import rollout
+    from mjx_rider import metrics, rollout
     from mjx_rider import scenarios as sc
 
     settings = rollout.Settings(record_every=1)
@@ -115,7 +107,7 @@ def measure(model, short: bool) -> dict:
         pitch = np.asarray(o.head[0, :, 0])
         out[name] = {"status": rollout.STATUS[int(res.status[0])],
                      "step_component_deg": dict(zip(model.neck_dofs,
-                                                    step_component(na).tolist())),
+                                                    np.asarray(metrics.period_two(na)).tolist())),
                      "pitch_min_deg": float(pitch[sel].min()),
                      "pitch_max_deg": float(pitch[sel].max())}
     truth = next(iter(params.values()))

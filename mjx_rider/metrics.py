@@ -111,6 +111,15 @@ def detrended_peak_to_peak(x, w, t):
     return wmax(r, w) + wmax(-r, w)
 
 
+def period_two(x) -> jax.Array:
+    """The largest period-2 (step-to-step alternating) component of ``x`` (n, ...) along axis
+    0: ``max_k |x_k - (x_{k-1} + 2 x_k + x_{k+1}) / 4|``. A pure alternation ``A (-1)^k`` gives
+    ``A``; a smooth curve ~``|x''| dt^2 / 4``. Read on every step of a rollout it shows an
+    integration step that is not converged (``mjx_rider.validation``'s step-convergence case)."""
+    x = jnp.asarray(x)
+    return jnp.max(jnp.abs(x[1:-1] - 0.25 * (x[:-2] + 2.0 * x[1:-1] + x[2:])), axis=0)
+
+
 def wargmax_time(x, w, t):
     """Time ``t`` (n,) of the window's maximum of ``x`` (first one); NaN for an empty window."""
     i = jnp.argmax(jnp.where(w > 0, x, -jnp.inf))

@@ -190,3 +190,17 @@ def test_detrended_peak_to_peak_matches_numpy_polyfit():
     # the raw window peak to peak counts the drift
     assert np.ptp(drift[sel]) == pytest.approx(0.09, rel=0.01)
     assert np.isnan(float(metrics.detrended_peak_to_peak(drift, np.zeros_like(t), t)))
+
+
+def test_period_two_reads_a_step_to_step_alternation():
+    """metrics.period_two: a pure alternation gives its amplitude, a smooth curve ~x'' dt^2/4;
+    columns are independent."""
+    k = np.arange(400)
+    smooth = 30.0 * np.sin(2 * np.pi * 8.0 * k * 1e-3)  # 8 Hz at a 1 ms step
+    chatter = 0.9 * (-1.0) ** k
+    bound = 30.0 * (2 * np.pi * 8e-3) ** 2 / 4  # max |x''| dt^2 / 4
+    assert float(metrics.period_two(smooth)) <= bound * 1.001
+    assert float(metrics.period_two(smooth + chatter)) == pytest.approx(0.9, abs=bound)
+    both = np.stack([smooth, smooth + chatter], axis=1)
+    np.testing.assert_allclose(np.asarray(metrics.period_two(both)),
+                               [metrics.period_two(smooth), metrics.period_two(smooth + chatter)])

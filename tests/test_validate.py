@@ -184,3 +184,20 @@ def test_steady_windows_hold_a_constant_input(name):
         sel = (s.t >= max(a, b - 0.5) - 1e-9) & (s.t < b - 1e-9)  # what ripple() rates
         acc = np.linalg.norm(s.veh_acc[sel, :3], axis=1)
         assert np.ptp(acc) < 1e-9, (name, label, a, b, np.ptp(acc))
+
+
+def test_step_convergence_rows(result):
+    """Every parameter set gets the step-convergence case: the passive neck, which has no
+    muscle damping to chatter, is converged at the model's step (period-2 content << 0.05 deg,
+    head pitch within 0.5 deg of the dt / 4 rollout); the details carry every joint's value."""
+    doc = json.loads((result / "validation.json").read_text())
+    conv = [r for r in doc["rows"] if r["case"] == "step convergence: 1 g sled step"]
+    assert sorted(r["params"] for r in conv) == ["default", "default", "passive", "passive"]
+    assert all(r["passed"] for r in conv if r["params"] == "passive")
+    det = doc["details"]["step_convergence"]
+    assert set(det) == {"default", "passive"}
+    assert len(det["passive"]["period_two_deg"]) == 6
+    assert det["passive"]["fine_dt"] == pytest.approx(0.00025)
+    worst = max(det["default"]["period_two_deg"].values())
+    row = next(r for r in conv if r["params"] == "default" and "period-2" in r["quantity"])
+    assert row["value"] == pytest.approx(worst) and row["passed"] == (worst <= 0.05)

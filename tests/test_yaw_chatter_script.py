@@ -1,9 +1,7 @@
-"""experiments/yaw_chatter.py's measures: the period-2 content of a series and the MJCF it
-writes for validate. No rollouts."""
+"""experiments/yaw_chatter.py: the MJCF it writes for validate. No rollouts."""
 
 
 import mujoco
-import numpy as np
 import pytest
 from _helpers import load_experiment
 
@@ -11,17 +9,6 @@ from _helpers import load_experiment
 @pytest.fixture(scope="module")
 def yc():
     return load_experiment("yaw_chatter")
-
-
-def test_step_component_reads_a_period_two_oscillation(yc):
-    k = np.arange(400)
-    smooth = 30.0 * np.sin(2 * np.pi * 8.0 * k * 1e-3)  # 8 Hz at a 1 ms step
-    chatter = 0.9 * (-1.0) ** k
-    assert yc.step_component(smooth) < 30.0 * (2 * np.pi * 8e-3) ** 2  # ~ x'' dt^2 / 4
-    assert yc.step_component(smooth + chatter) == pytest.approx(0.9, abs=0.02)
-    both = np.stack([smooth, smooth + chatter], axis=1)
-    np.testing.assert_allclose(yc.step_component(both),
-                               [yc.step_component(smooth), yc.step_component(smooth + chatter)])
 
 
 def test_written_model_has_the_armature_on_the_yaw_hinges_only(yc, tmp_path):

@@ -75,6 +75,7 @@ class _Dynamics(NamedTuple):
     paper: dict  # parameter-set label -> results of the paper's scenarios
     per_run: dict  # (NBDL run, label) -> its metrics
     stab: dict  # (batch, label) -> statuses
+    convergence: dict  # label -> dynamics.step_convergence's result
 
 
 def _f64(p):
@@ -146,13 +147,15 @@ def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dic
         for r, meas in zip(rs, runs):
             m = dynamics.nbdl_metrics(r, meas, model)
             per_run[(meas.name, label)] = {"severity": meas.severity, **m}
+    conv = timed("step convergence (model's step and dt / 4)", dynamics.step_convergence,
+                 model, sets, config.quick)
     n = len(runs)
     stab = {}
     for label in sets:
         stab[("NBDL runs", label)] = [r.status for r in impacts[label][:n]]
         stab[("T1 half-sine pulses", label)] = [r.status for r in impacts[label][n:]]
         stab[("paper scenarios", label)] = [r.status for r in paper[label]]
-    return _Dynamics(nbdl_dir, runs, impact, impacts, paper, per_run, stab)
+    return _Dynamics(nbdl_dir, runs, impact, impacts, paper, per_run, stab, conv)
 
 
 # per-run time series of the NBDL metrics: for the figures, not the JSON
@@ -172,7 +175,9 @@ def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> l
             rows += cases.paper_rows(d.paper[label], label)
             if label != "passive":
                 rows += cases.smoothness_rows(d.paper[label], label)
+    rows += cases.convergence_rows(d.convergence)
     rows += cases.stability_rows(d.stab)
+    details["step_convergence"] = d.convergence
     n = len(d.runs)
     details["nbdl"] = {f"{k[0]} {k[1]}": {kk: vv for kk, vv in v.items()
                                          if kk not in _SERIES}

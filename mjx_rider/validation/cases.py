@@ -223,6 +223,27 @@ def smoothness_rows(runs: list, label: str) -> list[Row]:
     return rows
 
 
+def convergence_rows(res: dict) -> list[Row]:
+    """``res``: ``dynamics.step_convergence``'s {label: ...}: per parameter set, the neck
+    joints' period-2 content at the model's step <= 0.05 deg and the head pitch within 0.5 deg
+    RMS of the finer step's (tolerances ours, ``targets.NUMERICS``)."""
+    rows = []
+    for label, r in res.items():
+        case = "step convergence: 1 g sled step"
+        fine = f"{r['fine_dt'] * 1e3:g} ms"
+        if r["status"] != "ok":
+            rows.append(Row(case, f"rollouts at the model's step and at {fine}", label,
+                            r["status"], "ok", "both ok", False, T.NUMERICS))
+            continue
+        rows.append(_rated(case, "neck joints' period-2 content at the model's step (deg); "
+                           f"worst: {r['worst_dof']}", label,
+                           r["period_two_deg"][r["worst_dof"]], T.PERIOD_TWO_MAX))
+        rows.append(_rated(case, f"head pitch, the model's step against {fine}: RMS "
+                           "difference from sled onset (deg)", label, r["pitch_rms_deg"],
+                           T.STEP_RMS_MAX))
+    return rows
+
+
 def stability_rows(groups: dict) -> list[Row]:
     """``groups``: {(case, label): [status per world]}: every world ends ok."""
     rows = []

@@ -122,6 +122,45 @@ def run_batch(model: RiderModel, scens, params: dict, record_every: int,
     return res, b.compile_seconds
 
 
+REFINE = 4  # the step-convergence case's reference step: the model's dt / REFINE
+
+
+def convergence_scenario(dt: float, quick: bool = False) -> sc.Scenario:
+    """The step-convergence case: a 1 g forward sled step (0.5 s lead-in, 1 s of +1 g; 0.3 s
+    and 0.6 s when ``quick``), the loads below the flexors' strength where the active neck
+    holds the head (``experiments/yaw_chatter.py``)."""
+    lead, acc = (0.3, 0.6) if quick else (0.5, 1.0)
+    return sc.sled(dt, lead_in=lead, accel_g=1.0, t_acc=acc, t_cruise=0, t_brake=0)
+
+
+def step_convergence(model: RiderModel, params: dict, quick: bool = False,
+                     refine: int = REFINE) -> dict:
+    """{label: {"period_two_deg": {dof: deg}, "worst_dof", "pitch_rms_deg", "status"}} for each
+    parameter set: on :func:`convergence_scenario`, the period-2 content
+    (``metrics.period_two``) of each neck joint from sled onset at the model's step, and the RMS
+    difference of the head pitch from sled onset between the model's step and ``dt / refine``
+    (the same MJCF at the finer step, recorded on the model's step)."""
+    from mjx_rider import model as M
+
+    fine_model = M.load(str(model.path), timestep=model.dt / refine)
+    coarse, _ = run_batch(model, [convergence_scenario(model.dt, quick)], params, 1)
+    fine, _ = run_batch(fine_model, [convergence_scenario(fine_model.dt, quick)], params,
+                        refine)
+    res = {}
+    for label in params:
+        c, f = coarse[label][0], fine[label][0]
+        n = min(c.out.t.shape[0], f.out.t.shape[0])
+        onset = (np.asarray(c.out.t[:n]) + float(c.scenario.t[0])) >= -metrics.T_TOL
+        p2 = np.asarray(metrics.period_two(np.asarray(c.out.neck_angles)[:n][onset]))
+        d = np.asarray(c.out.head[:n, 0] - f.out.head[:n, 0])[onset]
+        by_dof = dict(zip(model.neck_dofs, (float(v) for v in p2), strict=True))
+        res[label] = {"period_two_deg": by_dof, "worst_dof": max(by_dof, key=by_dof.get),
+                      "pitch_rms_deg": float(np.sqrt(np.mean(d**2))),
+                      "status": rollout.STATUS[max(int(c.status), int(f.status))],
+                      "fine_dt": fine_model.dt}
+    return res
+
+
 def as_jax(out):
     """``out``'s arrays as JAX arrays (the metrics' input)."""
     return jax.tree_util.tree_map(jnp.asarray, out)

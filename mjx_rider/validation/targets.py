@@ -99,3 +99,11 @@ RIPPLE_MAX = in_range(0.0, 0.05, SMOOTH, "<= 0.05")
 SLED_ACTIVE_FLEXOR_PEAK = in_range(0.0, 0.50, "issue 10 (the paper: 15-25 % in phase 1)",
                                    "<= 50 %")
 BRAKING_ACTIVE_PITCH = in_range(0.0, 6.0, PAPER + "; volunteers (0.4 g aware): +-2", "<= 6")
+# the integration step: the model's step should be converged for every parameter set it is run
+# with. experiments/yaw_chatter.py (experiments/README.md, 2026-12-24): at the committed 1 ms
+# the active neck's yaw hinges alternate by ~0.9 deg and a 1 g sled's head pitch differs by tens
+# of degrees from the 0.25 ms rollout; the passive neck alternates by 1e-5 deg. Both tolerances
+# are ours
+NUMERICS = "numerics: a converged integration step (experiments/yaw_chatter.py)"
+PERIOD_TWO_MAX = in_range(0.0, 0.05, NUMERICS, "<= 0.05 deg")
+STEP_RMS_MAX = in_range(0.0, 0.5, NUMERICS, "<= 0.5 deg")
