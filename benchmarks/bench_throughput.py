@@ -118,6 +118,8 @@ VARIANTS = {
                   "0c8f852), mjx's com_pos / com_vel / local_to_global / rne / _advance "
                   "(before 5d2f6f2 and the commits after it) and the solve's derivative by "
                   "autodiff (before 8628957)",
+    "explicit": "today's step with the muscles explicit in the Euler step "
+                "(rollout.Settings(implicit_muscles=False): the default before 2026-12-24c)",
     "cholgrad": "today's step with the Cholesky solve's derivative by autodiff of the "
                 "written-out factor (before 2026-12-24b: no closed-form JVP; the forward "
                 "program is the same)",
@@ -219,6 +221,16 @@ def variant(name: str):
         finally:
             for k, v in saved.items():
                 setattr(K, k, v)
+        return
+    if name == "explicit":  # Settings() built inside the benchmark default to explicit muscles
+        new = rollout.Settings.__new__
+        saved_defaults = new.__defaults__
+        i = rollout.Settings._fields.index("implicit_muscles")
+        new.__defaults__ = saved_defaults[:i] + (False,) + saved_defaults[i + 1:]
+        try:
+            yield
+        finally:
+            new.__defaults__ = saved_defaults
         return
     if name == "cholgrad":  # the solve's derivative by autodiff of the written-out factor
         saved_solve = K.chol_solve

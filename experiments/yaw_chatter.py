@@ -50,24 +50,31 @@ def _parse(argv):
     ap.add_argument("--out", default=str(HERE / "results" / "yaw_chatter"))
     ap.add_argument("--armature", default="0,1e-4,1e-3",
                     help="comma-separated joint armature on neck_yaw and atlas_yaw (kg m^2)")
+    ap.add_argument("--dofs", default=",".join(YAW_DOFS),
+                    help="the joints that get --armature (default: the two yaw hinges)")
     ap.add_argument("--timestep", type=float, default=None,
                     help="the MJCF's time step replaced (s; default: its 1 ms)")
+    ap.add_argument("--implicit", action="store_true",
+                    help="rollout.Settings(implicit_muscles=True): the muscles' force-velocity "
+                         "term implicit in the Euler step")
     ap.add_argument("--short", action="store_true", help="the quick case's 0.3 s + 0.6 s sled")
     ap.add_argument("--write-model", default=None,
                     help="folder for the MJCF with the largest --armature (for validate)")
     return ap.parse_args(argv)
 
 
-def with_armature(model, armature: float):
-    """A copy of ``model`` whose MjModel has ``armature`` on the two yaw hinges."""
+def with_armature(model, armature: float, dofs=YAW_DOFS):
+    """A copy of ``model`` whose MjModel has ``armature`` on the joints ``dofs``."""
     import copy
     import dataclasses
 
     import mujoco
 
     mj = copy.deepcopy(model.mj)
-    for name in YAW_DOFS:
+    for name in dofs:
         j = mujoco.mj_name2id(mj, mujoco.mjtObj.mjOBJ_JOINT, name)
+        if j < 0:
+            raise SystemExit(f"yaw_chatter: no joint {name!r} in {model.path}")
         mj.dof_armature[mj.jnt_dofadr[j]] = armature
     return dataclasses.replace(model, mj=mj)
 
@@ -80,7 +87,7 @@ def sets():
             "default_params()": rp.default_params(), "passive_params()": rp.passive_params()}
 
 
-def measure(model, short: bool) -> dict:
+def measure(model, short: bool, implicit: bool = False) -> dict:
     """The rows of one model (module docstring)."""
     import jax
     import jax.numpy as jnp
@@ -89,7 +96,7 @@ def measure(model, short: bool) -> dict:
     from mjx_rider import metrics, rollout
     from mjx_rider import scenarios as sc
 
-    settings = rollout.Settings(record_every=1)
+    settings = rollout.Settings(record_every=1, implicit_muscles=implicit)
     lead, t_acc = (0.3, 0.6) if short else (0.5, 1.0)
     scen = sc.sled(model.dt, lead_in=lead, accel_g=1.0, t_acc=t_acc, t_cruise=0, t_brake=0)
     mx = rollout.put_model(model)
@@ -185,7 +192,8 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     rows = {}
     for arm in armatures:
-        rows[arm] = measure(with_armature(base, arm), a.short)
+        rows[arm] = measure(with_armature(base, arm, tuple(a.dofs.split(","))), a.short,
+                            a.implicit)
         print(f"armature {arm:g}: done after {time.perf_counter() - t0:.0f} s", flush=True)
     elapsed = time.perf_counter() - t0
     out = Path(a.out)

@@ -681,6 +681,23 @@ def path_velocity(d: mjx.Data, pl: Plan, g: jax.Array) -> jax.Array:
     return jnp.sum(rate[pl.ten_end] * pl.ten_end_pad, axis=1)
 
 
+def tendon_jacobian(d: mjx.Data, pl: Plan, g: jax.Array | None = None) -> jax.Array:
+    """(ntendon, nv) ``ten_J``. Where ``pl.point_forces`` (no ``ten_J`` formed) it is built as
+    :func:`path_velocity` reads it: each end's wrench row ``g`` (:func:`end_wrenches`, computed
+    here when not given) dotted with every dof's ``cdof`` that moves the end's body, summed
+    over the tendon's ends; so ``tendon_jacobian(d, pl) @ qvel == path_velocity(...)``."""
+    if not pl.point_forces:
+        return d._impl.ten_J
+    g = end_wrenches(d, pl) if g is None else g
+    rows = [
+        g[a:b] @ (d.cdof * jnp.asarray(pl.dof_body[:, body], d.cdof.dtype)[:, None]).T
+        for body, (a, b) in enumerate(pl.body_ends)
+        if b > a
+    ]
+    rate = jnp.concatenate(rows) if rows else jnp.zeros((0, d.cdof.shape[0]), g.dtype)
+    return jnp.sum(rate[pl.ten_end] * pl.ten_end_pad[..., None], axis=1)
+
+
 def path_forces(d: mjx.Data, pl: Plan, g: jax.Array, tension: jax.Array) -> jax.Array:
     """(nv,) ``ten_J^T tension`` without the tendon Jacobian: each end's wrench row
     :func:`end_wrenches` times its tendon's force, summed per body (a static slice of ends

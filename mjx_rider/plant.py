@@ -233,6 +233,9 @@ class PlantOutput(NamedTuple):
     qfrc_applied: jax.Array  # (nv,)
     angles: jax.Array  # (3,) sensed head pitch, roll, yaw (rad)
     tension: jax.Array  # (nmus,) muscle tension (N), from the activation at the step's start
+    # (nmus,) d tension / d tendon velocity (N s/m) at the step's state, for the implicit
+    # muscle step (rollout.Settings.implicit_muscles); None unless plant_step was asked for it
+    dtension_dv: jax.Array | None = None
 
 
 def plant_step(
@@ -242,25 +245,36 @@ def plant_step(
     state: PlantState,
     sensors: Sensors,
     ref: Reference,
+    with_dv: bool = False,
 ) -> tuple[PlantState, PlantOutput]:
     """One step of the plant: controller -> excitation -> muscle forces (from the activation
-    at the start of the step) -> activation update -> passive and drive forces."""
+    at the start of the step) -> activation update -> passive and drive forces. ``with_dv``
+    (static): also each tension's derivative in its tendon's velocity (forward mode; each
+    muscle's force depends on its own tendon's velocity only)."""
     ang = sensed_angles(st, sensors.xmat_head, sensors.qpos)
     cstate, chans = control.controller_update(p, state.ctrl, ang, st.dt)
     exc = control.excitation(p, chans, st.channel_mask, st.group_mask)
-    tension = muscle.tendon_force(
-        state.act,
-        sensors.ten_length,
-        sensors.ten_velocity,
-        (p.strength @ st.group_mask) * st.f0,
-        st.lopt,
-        st.lts,
-        st.pennation,
-        pc.hill._replace(vmax=p.muscle_vmax, fvmax=p.muscle_fvmax),
-    )
+
+    def tension_of(v):
+        return muscle.tendon_force(
+            state.act,
+            sensors.ten_length,
+            v,
+            (p.strength @ st.group_mask) * st.f0,
+            st.lopt,
+            st.lts,
+            st.pennation,
+            pc.hill._replace(vmax=p.muscle_vmax, fvmax=p.muscle_fvmax),
+        )
+
+    v = sensors.ten_velocity
+    if with_dv:
+        tension, dtdv = jax.jvp(tension_of, (v,), (jnp.ones_like(v),))
+    else:
+        tension, dtdv = tension_of(v), None
     act = muscle.activation_step(state.act, exc, st.dt, p.tau_act, p.tau_deact)
     qf = passive_forces(st, pc, p, sensors.qpos, sensors.qvel, ref, sensors.chin)
-    return PlantState(act, cstate), PlantOutput(-tension, qf, ang, tension)
+    return PlantState(act, cstate), PlantOutput(-tension, qf, ang, tension, dtdv)
 
 
 def plant_init(st: Structure, p: RiderParams, angles0, delay_steps: int, dtype) -> PlantState:

@@ -80,6 +80,12 @@ class Settings(NamedTuple):
     # full float32, by default; "default" lets a GPU round float32 products to TF32 (module
     # docstring: 1.8 deg of head pitch on an H100 for ~1 % of speed)
     matmul_precision: str = "highest"
+    # the muscles' force-velocity term implicit in the Euler step: qacc from (M + dt J^T C J)
+    # qacc = qfrc, C = d tension / d tendon velocity (>= 0), J the tendon Jacobian (default
+    # since 2026-12-24). False: the muscles act explicitly, as every result before that date;
+    # at 1 ms the active neck's light yaw hinges then chatter at the step's Nyquist rate
+    # (experiments/README.md, "The 1 ms step is not converged for the active neck")
+    implicit_muscles: bool = True
 
 
 class Outputs(NamedTuple):
@@ -155,6 +161,22 @@ def _record(prog: _Program, carry: Carry, po: plant.PlantOutput, ref: plant.Refe
     )
 
 
+def _implicit_muscle_qacc(mx, d, pl: kinematics.Plan, g, dtension_dv):
+    """``qacc`` with the muscles' velocity dependence taken implicitly over the step
+    (``Settings.implicit_muscles``): the tendon forces ``-T(v)``, ``v = J qvel``, give
+    ``d qfrc / d qvel = -J^T C J`` with ``C = diag(dT/dv)``; the Euler step's velocity
+    ``qvel + dt qacc`` then solves ``(M + dt J^T C J) qacc = qfrc_smooth`` (as MuJoCo's Euler
+    takes joint damping). ``C`` is clipped at 0 (a force that falls with lengthening would make
+    the matrix indefinite); each muscle drives its own tendon (plant order)."""
+    with jax.named_scope("implicit_muscles"):
+        J = kinematics.tendon_jacobian(d, pl, g)
+        c = jnp.maximum(dtension_dv, 0.0)
+        step = mx.opt.timestep * (J.T @ (c[:, None] * J))
+        if pl.dense_solve:  # the dense mass matrix that fwd_acceleration solved with
+            return kinematics.chol_solve(d._impl.M + step, d.qfrc_smooth)
+        return jnp.linalg.solve(mjx.full_m(mx, d) + step, d.qfrc_smooth)
+
+
 def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_step):
     """One Euler step of the rider; a world that fails is frozen at its last good state.
     ``carry.qpos`` holds the vehicle's x, y, z relative to ``ref.veh_pos`` (the moving origin);
@@ -176,11 +198,16 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
         carry.qvel,
     )
     with jax.named_scope("plant"):  # the scopes name the stages in profiles
-        ps, po = plant.plant_step(st, prog.constants, p, carry.plant, sensors, ref)
+        ps, po = plant.plant_step(
+            st, prog.constants, p, carry.plant, sensors, ref, with_dv=prog.cfg.implicit_muscles
+        )
     d = d.replace(ctrl=po.ctrl, qfrc_applied=po.qfrc_applied)
     d = kinematics.fwd_actuation(mx, d, prog.plan, g)
     d = kinematics.fwd_acceleration(mx, d, prog.plan)
-    d = d.replace(qacc=d.qacc_smooth)
+    qacc = d.qacc_smooth
+    if prog.cfg.implicit_muscles:
+        qacc = _implicit_muscle_qacc(mx, d, prog.plan, g, po.dtension_dv)
+    d = d.replace(qacc=qacc)
     d = kinematics.euler(mx, d, prog.plan)
     with jax.named_scope("status"):
         new_status = _status(st, plant.neck_passive(st, p), d, ps.act)

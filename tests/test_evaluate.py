@@ -65,7 +65,10 @@ def objective():
 def params_list():
     return [
         rp.default_params(),
-        rp.default_params(strength=1e6, cocontraction=[0.2] * 5),  # absurd: must fail
+        # absurd: must fail. The neck's passive damping x 1000 (applied explicitly, it diverges
+        # in a few steps; a strength of 1e6 no longer does since the muscles' force-velocity
+        # term is implicit: rollout.Settings.implicit_muscles)
+        rp.default_params(passive_damping=1e3, cocontraction=[0.2] * 5),
         rp.default_params(extensor=rp.PID(8.0, 5.0, 0.1), cocontraction=[0.05] * 5, delay=0.01),
     ]
 
@@ -275,7 +278,7 @@ def test_loss_fn_single_value_and_gradient(model, scenarios, objective, params_l
     """Differentiable path (reverse mode through two short rollouts; minutes on CPU)."""
     short = [s.truncated(0.15) for s in scenarios]
     spec = ParamSpec(
-        (Free("extensor.kp", 0.1, 50.0, log=True), Free("strength", 0.5, 2e6, log=True)),
+        (Free("extensor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
         rp.default_params(cocontraction=[0.2] * 5),
     )
     f = loss_fn_single(spec, model, short, objective, SETTINGS, with_aux=True)
@@ -283,7 +286,7 @@ def test_loss_fn_single_value_and_gradient(model, scenarios, objective, params_l
     (v, aux), g = jax.value_and_grad(f, has_aux=True)(z_ok)
     assert np.isfinite(float(v)) and np.all(np.isfinite(np.asarray(g)))
     assert np.all(np.asarray(aux.status) == 0)
-    z_bad = spec.from_params(spec.base._replace(strength=jnp.full(5, 1e6)))
+    z_bad = spec.from_params(spec.base._replace(passive_damping=jnp.asarray(1e3)))
     (v, aux), g = jax.value_and_grad(f, has_aux=True)(z_bad)
     assert np.isinf(float(v)) and np.isinf(float(aux.value))
     assert np.all(np.isfinite(np.asarray(g)))
@@ -296,12 +299,12 @@ def test_value_and_grad_batch_equals_one_set_at_a_time(model, scenarios, objecti
     finite gradient and does not disturb its batch-mate."""
     short = [s.truncated(0.15) for s in scenarios]
     spec = ParamSpec(
-        (Free("extensor.kp", 0.1, 50.0, log=True), Free("strength", 0.5, 2e6, log=True)),
+        (Free("extensor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
         rp.default_params(cocontraction=[0.2] * 5),
     )
     ev = make_evaluator(model, short, objective, SETTINGS)
     zs = np.stack([np.asarray(spec.from_params(spec.base)),
-                   np.asarray(spec.from_params(spec.base._replace(strength=jnp.full(5, 1e6))))])
+                   np.asarray(spec.from_params(spec.base._replace(passive_damping=jnp.asarray(1e3))))])
     values, grads, aux = ev.value_and_grad_batch(spec)(zs)
     assert np.asarray(aux.status).tolist() == [[0, 0], [1, 1]] or np.asarray(aux.status)[1].any()
     single = jax.value_and_grad(ev.loss_fn_single(spec))

@@ -29,6 +29,15 @@ mujoco 3.17.0 / mjx 3.17.0, dt = 1 ms):
   requirement. A real modelling difference is far larger: computing the muscle force from the
   already updated activation (one step early) moves the head by 0.2 deg within 0.3 s of the
   onset and by 29 deg over the window (measured with the earlier gains).
+
+The muscles' force-velocity term is implicit in the rollout's Euler step
+(``rollout.Settings.implicit_muscles``, the default since 2026-12-24). Native MuJoCo has no such
+step, so the oracle writes it with MuJoCo's own pieces: after ``mj_forward`` (``qacc`` with the
+muscle forces at the current velocity), ``qacc`` is re-solved from ``(M + dt J^T C J) qacc =
+M qacc_explicit`` with MuJoCo's mass matrix (``mj_fullM``) and tendon Jacobian (``ten_J``,
+densified) and ``C`` the plant step's ``d tension / d velocity``, then ``mj_Euler`` advances.
+The ``active, explicit`` case keeps the plain ``mj_step`` oracle for
+``Settings(implicit_muscles=False)``.
 """
 
 from __future__ import annotations
@@ -46,11 +55,12 @@ from mjx_rider.model import load
 from mjx_rider.params import default_params, passive_params
 
 REQUIRED_DEG = 0.1  # the issue's requirement on head pitch
-TIGHT_DEG = {"passive": 1e-9, "active": 1e-6}  # the real checks (see module docstring)
+TIGHT_DEG = {"passive": 1e-9, "active": 1e-6, "active, explicit": 1e-6}  # the real checks
 WINDOW_S = 1.0
 
 CFG = rollout.Settings(record_every=1)
-CASES = {"passive": passive_params, "active": default_params}
+CASES = {"passive": (passive_params, CFG), "active": (default_params, CFG),
+         "active, explicit": (default_params, CFG._replace(implicit_muscles=False))}
 
 
 @pytest.fixture(scope="module")
@@ -67,9 +77,15 @@ def scenario(model):
 
 @pytest.fixture(scope="module")
 def mjx_rollout(model):
-    # mx closed over (compile-time constants): ~30x faster on CPU than passing it as an argument
-    ro, mx = rollout.make_rollout(model, CFG), rollout.put_model(model)
-    return jax.jit(lambda p, drive: ro(mx, p, drive))
+    """``cfg -> jitted (p, drive) -> Result``."""
+    mx = rollout.put_model(model)
+
+    def make(cfg):
+        # mx closed over (compile-time constants): ~30x faster on CPU than as an argument
+        ro = rollout.make_rollout(model, cfg)
+        return jax.jit(lambda p, drive: ro(mx, p, drive))
+
+    return make
 
 
 def native_rollout(model, cfg, p, scen: sc.Scenario):
@@ -80,7 +96,9 @@ def native_rollout(model, cfg, p, scen: sc.Scenario):
     and ``ten_velocity``; its tendon controls and ``qfrc_applied`` go into ``mj_step``."""
     m = model.mj
     st = plant.structure(model)
-    step = jax.jit(lambda p, s, sens, ref: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref))
+    implicit = cfg.implicit_muscles
+    step = jax.jit(lambda p, s, sens, ref: plant.plant_step(st, plant.DEFAULTS, p, s, sens, ref,
+                                                            with_dv=implicit))
     d = mujoco.MjData(m)
     drive = scen.drive()
     ref_all = [np.asarray(x) for x in (drive.veh_pos, drive.veh_vel, drive.veh_acc,
@@ -108,16 +126,33 @@ def native_rollout(model, cfg, p, scen: sc.Scenario):
         t1.append(d.qpos[st.q_t1].copy())
         d.ctrl[:] = np.asarray(out.ctrl)
         d.qfrc_applied[:] = np.asarray(out.qfrc_applied)
-        mujoco.mj_step(m, d)
+        if implicit:
+            mujoco.mj_forward(m, d)  # qacc with the muscle forces at the current velocity
+            d.qacc[:] = implicit_qacc(m, d, np.asarray(out.dtension_dv))
+            mujoco.mj_Euler(m, d)
+        else:
+            mujoco.mj_step(m, d)
     return np.rad2deg(np.array(head)), np.rad2deg(np.array(t1))
+
+
+def implicit_qacc(m, d, dtension_dv):
+    """``(M + dt J^T C J)^-1 M qacc`` from native MuJoCo's mass matrix and tendon Jacobian
+    (each muscle i drives tendon i with gear 1: the plant's order), ``C = max(dT/dv, 0)``."""
+    M = np.zeros((m.nv, m.nv))
+    mujoco.mj_fullM(m, d, M)
+    J = np.zeros((m.ntendon, m.nv))
+    mujoco.mju_sparse2dense(J, d.ten_J, m.ten_J_rownnz, m.ten_J_rowadr, m.ten_J_colind)
+    c = np.maximum(dtension_dv, 0.0)
+    return np.linalg.solve(M + m.opt.timestep * J.T @ (c[:, None] * J), M @ d.qacc)
 
 
 @pytest.fixture(scope="module", params=list(CASES))
 def both(request, model, scenario, mjx_rollout):
-    p = strong(CASES[request.param]())
-    res = mjx_rollout(p, scenario.drive())
+    make_params, cfg = CASES[request.param]
+    p = strong(make_params())
+    res = mjx_rollout(cfg)(p, scenario.drive())
     jax.block_until_ready(res)
-    nat_head, nat_t1 = native_rollout(model, CFG, p, scenario)
+    nat_head, nat_t1 = native_rollout(model, cfg, p, scenario)
     return request.param, res, nat_head, nat_t1
 
 

@@ -9,7 +9,7 @@ The grid is one ``vmap`` over its 6 flattened worlds (parameter set ``k // 2``, 
 ``k % 2``), reshaped to (3, 2): on 2 CPU cores a nested ``vmap(vmap(...))`` of the same grid
 takes ~67 s of CPU to compile, the flat one ~27 s (the single world ~13 s).
 
-Per-world status: replacing one parameter set by an absurd one (1e6 x muscle strength) must flag
+Per-world status: replacing one parameter set by an absurd one (1000 x passive damping) must flag
 that world (status != 0, a fail step) and leave the other worlds of the same batch bit-for-bit
 what they were without it: a diverged world is frozen at its last good state and cannot poison
 the batch.
@@ -135,7 +135,7 @@ def test_vmap_equals_loop(grid):
 def test_bad_world_does_not_poison_batch(setup, grid):
     scs, drives, _, batched = setup
     ps, res, _ = grid
-    bad = [*ps[:2], default_params(strength=1e6)]
+    bad = [*ps[:2], default_params(passive_damping=1e3)]
     res2 = batched(_stack(bad), drives)
     status = np.asarray(res2.status)
     fail = np.asarray(res2.fail_step)
