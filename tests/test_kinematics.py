@@ -180,7 +180,7 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u, **plan_kw) -> dict:
         "cvel": d.cvel,
         "cdof_dot": d.cdof_dot,
         "ten_length": d.ten_length,
-        "ten_J": d._impl.ten_J,
+        "ten_J": K.tendon_jacobian(d, pl),  # formed, or built from the path's ends (points)
         "M": d._impl.M,
         "qfrc_bias": d.qfrc_bias,
         "qfrc_passive": d.qfrc_passive,
@@ -204,15 +204,15 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u, **plan_kw) -> dict:
 def test_stages_match_native_mujoco(which, jacobian):
     """Every stage's output against mj_forward; with the tendon Jacobian formed
     (``lean_jacobian=False``) and, where the model allows it (plain tendon motors: motors,
-    rider), without it: tendon velocities and actuator forces through the path's sites."""
+    rider), without it: tendon velocities and actuator forces through the path's sites, and
+    the tendon Jacobian that the implicit muscle step builds from them
+    (``kinematics.tendon_jacobian``)."""
     mj = _load(which)
     mx = mjx.put_model(mj)
     points = K.plan(mj, lean_jacobian=not jacobian).point_forces
     assert points == (not jacobian)  # the plan takes the route asked for
     for q, v, u in zip(*_states(mj, 3, seed=7)):
         want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, lean_jacobian=not jacobian)
-        if points:
-            want.pop("ten_J")  # not formed: nothing reads it
         for k, w in want.items():
             g = np.asarray(got[k])
             assert g.shape == w.shape, (which, k, g.shape, w.shape)

@@ -187,13 +187,15 @@ def test_steady_windows_hold_a_constant_input(name):
 
 
 def test_step_convergence_rows(result):
-    """Every parameter set gets the step-convergence case: the passive neck, which has no
-    muscle damping to chatter, is converged at the model's step (period-2 content << 0.05 deg,
-    head pitch within 0.5 deg of the dt / 4 rollout); the details carry every joint's value."""
+    """Every parameter set gets the step-convergence case, and both are converged at the
+    model's step (period-2 content <= 0.05 deg, head pitch within 0.5 deg RMS of the dt / 4
+    rollout): the passive neck has no muscle damping to chatter, and the active one takes its
+    muscles' force-velocity term implicitly (with it explicit, the full case read 0.935 deg
+    of atlas-yaw chatter and 34.7 deg RMS, 2026-12-24); the details carry every joint's value."""
     doc = json.loads((result / "validation.json").read_text())
     conv = [r for r in doc["rows"] if r["case"] == "step convergence: 1 g sled step"]
     assert sorted(r["params"] for r in conv) == ["default", "default", "passive", "passive"]
-    assert all(r["passed"] for r in conv if r["params"] == "passive")
+    assert all(r["passed"] for r in conv), [r for r in conv if not r["passed"]]
     det = doc["details"]["step_convergence"]
     assert set(det) == {"default", "passive"}
     assert len(det["passive"]["period_two_deg"]) == 6
