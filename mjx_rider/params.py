@@ -131,9 +131,9 @@ def _defaults() -> RiderParams:
     # The paper's controller tuned on the neck fitted to the NBDL calibration runs (issue 10;
     # provenance in default_params' docstring), values rounded to 4 significant digits.
     return RiderParams(
-        flexor=_pid(47.10, 99.27, 3.238),
-        extensor=_pid(47.75, 98.47, 3.302),
-        roll=_pid(8.166, 99.69, 0.4737),
+        flexor=_pid(30.05, 98.61, 3.720),
+        extensor=_pid(47.99, 98.95, 4.820),
+        roll=_pid(18.33, 99.64, 2.254),
         yaw=_pid(2.0, 2.0, 0.1),
         yaw_on=jnp.asarray(0.0, float),
         feedback=jnp.asarray(1.0, float),
@@ -174,9 +174,13 @@ def default_params(**overrides) -> RiderParams:
        49 %), flexion stiffening x 1.40, chin gap 52.5 mm and stiffness 1.68e6 N/m^1.5;
     2. the paper's three PIDs (no delay, the paper's groups only: ``recruit`` 0) tuned on that
        neck by ``mjx-rider tune --method cmaes --zn-relative --start-from-zn`` (12 x 15) on the
-       sled, circle and 0.4 g braking sled, against Ziegler-Nichols
-       (``experiments/results/nbdl_fit/cpu_tune_paper_12x15_chin/``), with a 5 ms derivative
-       filter (``tau_d``).
+       sled, circle and 0.4 g braking sled, against Ziegler-Nichols, with a 5 ms derivative
+       filter (``tau_d``); retuned 2026-12-24 on the step with the muscles' force-velocity term
+       implicit (``rollout.Settings.implicit_muscles``: with it explicit, the 1 ms step was not
+       converged for the active neck; ``experiments/results/nbdl_fit/
+       cpu_tune_paper_12x15_chin_implicit/``). The gains tuned on the explicit step
+       (``cpu_tune_paper_12x15_chin/``, flexor 47.10 / 99.27 / 3.238, extensor 47.75 / 98.47 /
+       3.302, roll 8.166 / 99.69 / 0.4737) were the defaults from 2026-12-23 to that change.
 
     Before 2026-12-23 the defaults were the same two steps without the chin-chest contact
     (``cpu_cmaes_12x25_physio``, ``cpu_tune_paper_12x15_znrel``); a parameter file written then
