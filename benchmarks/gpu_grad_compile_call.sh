@@ -13,6 +13,8 @@
 #              solve's derivative by autodiff) and another
 #              empty cache: the before rows of both changes of 2026-12-24b, in their own process
 #   e_paper    the paper row (10,000 sets x 4 scenarios x 8 s, compile included), empty cache
+#   h_explicit the forward 65,536 row with the step before the implicit muscle term
+#              (--variants explicit) beside today's, in one process: that change's before row
 #   f_flags    XLA's GPU flags as this jaxlib lists them (XLA_FLAGS=--help) into OUT/xla_flags.txt
 # Each step runs bench_throughput.py (native MuJoCo baseline rows included) into OUT/<step>/;
 # the results come back as OUT/grad_compile.tar.gz (no PNGs).
@@ -55,6 +57,9 @@ for s in "${steps[@]}"; do
     g_quatframes) rm -rf /tmp/jc_grad_g
       bench g_quatframes /tmp/jc_grad_g 65536 -- --grad-batches 1024 --paper 0 \
         --step-variant quatframes ;;
+    h_explicit) rm -rf /tmp/jc_grad_h
+      bench h_explicit /tmp/jc_grad_h 65536 -- --grad-batches "" --paper 0 --before 65536 \
+        --variants explicit ;;
     e_paper) rm -rf /tmp/jc_grad_e
       bench e_paper /tmp/jc_grad_e "" -- --grad-batches "" --paper 10000 --paper-seconds 8 ;;
     f_flags) XLA_FLAGS=--help "$PYTHON" -c "import jax; jax.numpy.zeros(1).block_until_ready()" \
