@@ -132,6 +132,10 @@ class Plan(NamedTuple):
     ten_end: np.ndarray  # (ntendon, 2 kmax) a tendon's ends; padding points at end 0 ...
     ten_end_pad: np.ndarray  # (ntendon, 2 kmax) ... with weight 0 here
     dof_body: np.ndarray  # (nv, nbody) 1 where the dof moves the body (ancestor mask)
+    # the dofs that change some tendon's length: those that move some but not all of the
+    # bodies its path's sites lie on (a dof that moves a whole path moves it rigidly); the
+    # tendon Jacobian's other columns are zero (tendon_jacobian)
+    tendon_dofs: np.ndarray = np.zeros(0, int)
 
 
 DENSE_NV = 16  # the largest nv whose Cholesky is written out (dense_solve)
@@ -275,7 +279,22 @@ def plan(
         ten_end,
         ten_end_pad,
         anc.T.copy(),
+        _tendon_dofs(mj, anc),
     )
+
+
+def _tendon_dofs(mj: mujoco.MjModel, anc: np.ndarray) -> np.ndarray:
+    """:attr:`Plan.tendon_dofs` (all dofs where a tendon wraps anything but sites)."""
+    if mj.ntendon == 0:
+        return np.zeros(0, int)
+    if not np.all(mj.wrap_type == _SITE):
+        return np.arange(mj.nv)
+    moved = np.zeros(mj.nv, bool)
+    for t in range(mj.ntendon):
+        sites = mj.wrap_objid[mj.tendon_adr[t] : mj.tendon_adr[t] + mj.tendon_num[t]]
+        a = anc[mj.site_bodyid[sites]]  # (nsite, nv)
+        moved |= np.any(a != a[:1], axis=0)
+    return np.flatnonzero(moved)
 
 
 def _static(x) -> np.ndarray:
@@ -681,20 +700,27 @@ def path_velocity(d: mjx.Data, pl: Plan, g: jax.Array) -> jax.Array:
     return jnp.sum(rate[pl.ten_end] * pl.ten_end_pad, axis=1)
 
 
-def tendon_jacobian(d: mjx.Data, pl: Plan, g: jax.Array | None = None) -> jax.Array:
-    """(ntendon, nv) ``ten_J``. Where ``pl.point_forces`` (no ``ten_J`` formed) it is built as
-    :func:`path_velocity` reads it: each end's wrench row ``g`` (:func:`end_wrenches`, computed
-    here when not given) dotted with every dof's ``cdof`` that moves the end's body, summed
-    over the tendon's ends; so ``tendon_jacobian(d, pl) @ qvel == path_velocity(...)``."""
+def tendon_jacobian(
+    d: mjx.Data, pl: Plan, g: jax.Array | None = None, dofs: np.ndarray | None = None
+) -> jax.Array:
+    """(ntendon, len(dofs)) the columns ``dofs`` (default: every dof) of ``ten_J``. Where
+    ``pl.point_forces`` (no ``ten_J`` formed) they are built as :func:`path_velocity` reads
+    them: each end's wrench row ``g`` (:func:`end_wrenches`, computed here when not given)
+    dotted with the ``cdof`` of every dof that moves the end's body, summed over the tendon's
+    ends; so ``tendon_jacobian(d, pl) @ qvel == path_velocity(...)``. Columns outside
+    ``pl.tendon_dofs`` are zero."""
+    nv = d.cdof.shape[0]
+    dofs = np.arange(nv) if dofs is None else np.asarray(dofs, int)
     if not pl.point_forces:
-        return d._impl.ten_J
+        return d._impl.ten_J[:, dofs]
     g = end_wrenches(d, pl) if g is None else g
+    cdof = d.cdof[dofs]
     rows = [
-        g[a:b] @ (d.cdof * jnp.asarray(pl.dof_body[:, body], d.cdof.dtype)[:, None]).T
+        g[a:b] @ (cdof * jnp.asarray(pl.dof_body[dofs, body], cdof.dtype)[:, None]).T
         for body, (a, b) in enumerate(pl.body_ends)
         if b > a
     ]
-    rate = jnp.concatenate(rows) if rows else jnp.zeros((0, d.cdof.shape[0]), g.dtype)
+    rate = jnp.concatenate(rows) if rows else jnp.zeros((0, len(dofs)), g.dtype)
     return jnp.sum(rate[pl.ten_end] * pl.ten_end_pad[..., None], axis=1)
 
 

@@ -169,12 +169,15 @@ def _implicit_muscle_qacc(mx, d, pl: kinematics.Plan, g, dtension_dv):
     takes joint damping). ``C`` is clipped at 0 (a force that falls with lengthening would make
     the matrix indefinite); each muscle drives its own tendon (plant order)."""
     with jax.named_scope("implicit_muscles"):
-        J = kinematics.tendon_jacobian(d, pl, g)
+        ix = pl.tendon_dofs  # the other columns of J are zero (kinematics.Plan)
+        J = kinematics.tendon_jacobian(d, pl, g, ix)
         c = jnp.maximum(dtension_dv, 0.0)
         step = mx.opt.timestep * (J.T @ (c[:, None] * J))
+        M = d._impl.M if pl.dense_solve else mjx.full_m(mx, d)
+        a = M.at[np.ix_(ix, ix)].add(step)
         if pl.dense_solve:  # the dense mass matrix that fwd_acceleration solved with
-            return kinematics.chol_solve(d._impl.M + step, d.qfrc_smooth)
-        return jnp.linalg.solve(mjx.full_m(mx, d) + step, d.qfrc_smooth)
+            return kinematics.chol_solve(a, d.qfrc_smooth)
+        return jnp.linalg.solve(a, d.qfrc_smooth)
 
 
 def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_step):

@@ -213,6 +213,9 @@ def test_stages_match_native_mujoco(which, jacobian):
     assert points == (not jacobian)  # the plan takes the route asked for
     for q, v, u in zip(*_states(mj, 3, seed=7)):
         want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, lean_jacobian=not jacobian)
+        # the implicit muscle step forms only the Plan's tendon dofs: the others are zero
+        others = np.setdiff1d(np.arange(mj.nv), K.plan(mj).tendon_dofs)
+        assert np.max(np.abs(want["ten_J"][:, others]), initial=0.0) < 1e-12, which  # round-off
         for k, w in want.items():
             g = np.asarray(got[k])
             assert g.shape == w.shape, (which, k, g.shape, w.shape)
