@@ -703,25 +703,37 @@ def path_velocity(d: mjx.Data, pl: Plan, g: jax.Array) -> jax.Array:
 def tendon_jacobian(
     d: mjx.Data, pl: Plan, g: jax.Array | None = None, dofs: np.ndarray | None = None
 ) -> jax.Array:
-    """(ntendon, len(dofs)) the columns ``dofs`` (default: every dof) of ``ten_J``. Where
-    ``pl.point_forces`` (no ``ten_J`` formed) they are built as :func:`path_velocity` reads
-    them: each end's wrench row ``g`` (:func:`end_wrenches`, computed here when not given)
-    dotted with the ``cdof`` of every dof that moves the end's body, summed over the tendon's
-    ends; so ``tendon_jacobian(d, pl) @ qvel == path_velocity(...)``. Columns outside
-    ``pl.tendon_dofs`` are zero."""
+    """(ntendon, len(dofs)) the columns ``dofs`` (default: every dof) of ``ten_J``: the
+    transpose of :func:`tendon_jacobian_t`. Columns outside ``pl.tendon_dofs`` are zero."""
+    return tendon_jacobian_t(d, pl, g, dofs).T
+
+
+def tendon_jacobian_t(
+    d: mjx.Data, pl: Plan, g: jax.Array | None = None, dofs: np.ndarray | None = None
+) -> jax.Array:
+    """(len(dofs), ntendon) the rows ``dofs`` of ``ten_J^T``. Where ``pl.point_forces`` (no
+    ``ten_J`` formed) they are built as :func:`path_velocity` reads them: each end's wrench row
+    ``g`` (:func:`end_wrenches`, computed here when not given) dotted with the ``cdof`` of
+    every dof that moves the end's body, then summed over each tendon's ends by a product with
+    the constant end-to-tendon incidence matrix. Element-wise products reduced over a minor
+    axis and one product with a constant, no batched small dot: under vmap those are a library
+    call per world on a CPU (as for :func:`chol_solve`); measured 2.3x the step's cost on the
+    2-core CPU with J and J^T C J as batched dots (experiments/README.md)."""
     nv = d.cdof.shape[0]
     dofs = np.arange(nv) if dofs is None else np.asarray(dofs, int)
     if not pl.point_forces:
-        return d._impl.ten_J[:, dofs]
-    g = end_wrenches(d, pl) if g is None else g
-    cdof = d.cdof[dofs]
-    rows = [
-        g[a:b] @ (cdof * jnp.asarray(pl.dof_body[dofs, body], cdof.dtype)[:, None]).T
-        for body, (a, b) in enumerate(pl.body_ends)
-        if b > a
-    ]
-    rate = jnp.concatenate(rows) if rows else jnp.zeros((0, len(dofs)), g.dtype)
-    return jnp.sum(rate[pl.ten_end] * pl.ten_end_pad[..., None], axis=1)
+        return d._impl.ten_J[:, dofs].T
+    g = end_wrenches(d, pl) if g is None else g  # (nend, 6), ends sorted by body
+    end_body = (
+        np.concatenate([np.full(b - a, body, int) for body, (a, b) in enumerate(pl.body_ends)])
+        if pl.body_ends
+        else np.zeros(0, int)
+    )
+    mask = jnp.asarray(pl.dof_body[dofs][:, end_body], g.dtype)  # (k, nend)
+    rate = mask * jnp.sum(d.cdof[dofs][:, None, :] * g[None, :, :], axis=-1)  # (k, nend)
+    incidence = np.zeros((pl.ten_end.shape[0], g.shape[0]))  # (ntendon, nend), static
+    np.add.at(incidence, (np.arange(pl.ten_end.shape[0])[:, None], pl.ten_end), pl.ten_end_pad)
+    return rate @ jnp.asarray(incidence.T, g.dtype)
 
 
 def path_forces(d: mjx.Data, pl: Plan, g: jax.Array, tension: jax.Array) -> jax.Array:

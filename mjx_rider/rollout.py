@@ -170,11 +170,18 @@ def _implicit_muscle_qacc(mx, d, pl: kinematics.Plan, g, dtension_dv):
     the matrix indefinite); each muscle drives its own tendon (plant order)."""
     with jax.named_scope("implicit_muscles"):
         ix = pl.tendon_dofs  # the other columns of J are zero (kinematics.Plan)
-        J = kinematics.tendon_jacobian(d, pl, g, ix)
+        jt = kinematics.tendon_jacobian_t(d, pl, g, ix)  # (k, ntendon)
         c = jnp.maximum(dtension_dv, 0.0)
-        step = mx.opt.timestep * (J.T @ (c[:, None] * J))
+        # J^T C J element-wise, reduced over the tendons as the minor axis (no batched small
+        # dot: see kinematics.tendon_jacobian_t)
+        step = mx.opt.timestep * jnp.sum(jt[:, None, :] * (jt * c)[None, :, :], axis=-1)
         M = d._impl.M if pl.dense_solve else mjx.full_m(mx, d)
-        a = M.at[np.ix_(ix, ix)].add(step)
+        nv = M.shape[-1]
+        if ix.size and np.array_equal(ix, np.arange(ix[0], ix[0] + ix.size)):  # a block
+            lo, hi = int(ix[0]), nv - int(ix[-1]) - 1
+            a = M + jnp.pad(step, ((lo, hi), (lo, hi)))
+        else:
+            a = M.at[np.ix_(ix, ix)].add(step)
         if pl.dense_solve:  # the dense mass matrix that fwd_acceleration solved with
             return kinematics.chol_solve(a, d.qfrc_smooth)
         return jnp.linalg.solve(a, d.qfrc_smooth)
