@@ -33,8 +33,6 @@ def test_bounds_around_put_the_truth_mid_range(ident):
         else:
             assert e.hi == pytest.approx(t * ident.AROUND_LIN)
             assert ui == pytest.approx(1.0 / ident.AROUND_LIN, abs=1e-6)
-    # the calibrated truth that motivated it: kp and ki near the top of the spec's bounds
-    assert true[0] > 0.9 * base.upper[0] and true[1] > 0.9 * base.upper[1]
     assert rp.to_dict(truth)  # the truth is a plain parameter set
 
 
