@@ -9,6 +9,17 @@ current tendon lengths and velocities without a second forward pass::
 (all five stages are :mod:`mjx_rider.kinematics`' leaner versions of MJX's: the same stages,
 the same results.)
 
+**The muscles implicit in the step** (``Settings.implicit_muscles``, the default since
+2026-12-24). The Hill muscles' force falls with shortening and rises with lengthening: a
+damper on the tendon, ``C = dT/dv``. Applied explicitly, it made the lightest neck joints (the
+two yaw hinges, ~1e-4 kg m^2 of atlas inertia) alternate at the step's Nyquist rate by ~0.9
+deg at 1 ms and left a 1 g sled's head pitch 35 deg RMS off the dt / 4 rollout
+(``experiments/README.md``, *The 1 ms step is not converged for the active neck*). The step
+therefore solves ``(M + dt J^T C J) qacc = qfrc_smooth`` for the Euler update, as MuJoCo's
+Euler takes joint damping; ``J`` is the tendon Jacobian (only the columns of the dofs that
+change tendon lengths) and ``C`` the plant's forward-mode derivative. Results made before
+that date used the explicit step (``implicit_muscles=False``).
+
 The bracket is :func:`mjx_rider.plant.plant_step`, the one definition of the plant that the
 native-MuJoCo oracle test calls too. Before the scan, the head body of the ``mjx.Model`` gets
 the parameter set's helmet (:func:`mjx_rider.helmet.apply`: mass, centre of mass and inertia
