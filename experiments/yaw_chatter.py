@@ -94,11 +94,10 @@ def measure(model, short: bool, implicit: bool = False) -> dict:
     import numpy as np
 
     from mjx_rider import metrics, rollout
-    from mjx_rider import scenarios as sc
+    from mjx_rider.validation.dynamics import convergence_scenario
 
     settings = rollout.Settings(record_every=1, implicit_muscles=implicit)
-    lead, t_acc = (0.3, 0.6) if short else (0.5, 1.0)
-    scen = sc.sled(model.dt, lead_in=lead, accel_g=1.0, t_acc=t_acc, t_cruise=0, t_brake=0)
+    scen = convergence_scenario(model.dt, short)  # validate's step-convergence case
     mx = rollout.put_model(model)
     roll = rollout.make_rollout(model, settings)
     drive = scen.drive()
