@@ -203,3 +203,29 @@ def test_step_convergence_rows(result):
     worst = max(det["default"]["period_two_deg"].values())
     row = next(r for r in conv if r["params"] == "default" and "period-2" in r["quantity"])
     assert row["value"] == pytest.approx(worst) and row["passed"] == (worst <= 0.05)
+
+
+def test_passive_set_keeps_the_given_plant():
+    """The passive rows of ``validate --params X`` run X's own plant: ``passive_params()`` with
+    X's plant fields, the chin-chest contact and helmet included (until 2026-12-24 only the
+    passive scales and strength were carried over, so a file's passive rows ran with the code's
+    default chin contact)."""
+    import jax
+
+    from mjx_rider import params as rp
+    from mjx_rider.validation import _parameter_sets
+
+    plant = dict(chin_gap=0.03, chin_stiffness=1e5, helmet_mass=1.2, muscle_vmax=4.0,
+                 passive_stiffness=np.array([1.2, 1.0, 0.9, 1.0]), passive_damping=1.5,
+                 strength=np.array([0.9, 1.0, 1.0, 1.1, 0.8]))
+    given = rp.default_params(delay=0.03, **plant)
+    sets = _parameter_sets(given)
+    want = rp.passive_params(delay=0.03, **plant)
+    got = sets["passive"]
+    for name, a, b in zip(got._fields, got, want, strict=True):
+        for x, y in zip(jax.tree_util.tree_leaves(a), jax.tree_util.tree_leaves(b), strict=True):
+            np.testing.assert_allclose(np.asarray(x), np.asarray(y), rtol=1e-6, err_msg=name)
+    assert sets["default"] is given
+    with pytest.raises(AssertionError):  # the default's chin would fail it
+        np.testing.assert_allclose(np.asarray(got.chin_gap),
+                                   np.asarray(rp.passive_params().chin_gap))

@@ -88,11 +88,17 @@ def _f64(p):
 
 
 def _parameter_sets(params: rp.RiderParams) -> dict:
-    """``default``: ``params``; ``passive``: no controller, no activation, the same plant."""
-    return {"default": params, "passive": _f64(rp.passive_params())._replace(
-        strength=params.strength, passive_stiffness=params.passive_stiffness,
-        passive_rom=params.passive_rom, passive_k0=params.passive_k0,
-        passive_tone=params.passive_tone, passive_damping=params.passive_damping)}
+    """``default``: ``params``; ``passive``: no controller, no activation, the same plant.
+    The passive set is ``params`` with what ``rp.passive_params`` turns off (feedback and
+    co-contraction), so every plant field (passive scales, strength, chin-chest contact, helmet,
+    force-velocity constants) is ``params``' own. Until 2026-12-24 it was ``passive_params()``
+    with only the passive scales and strength copied: a ``--params`` file's passive rows then
+    ran with the code's default chin contact."""
+    import numpy as np
+
+    passive = params._replace(feedback=np.float64(0.0),
+                              cocontraction=np.zeros(np.shape(params.cocontraction)))
+    return {"default": params, "passive": _f64(passive)}
 
 
 def _timer(timings: dict, log):
