@@ -16,6 +16,9 @@
 #   h_explicit the forward 65,536 row with the step before the implicit muscle term
 #              (--variants explicit) beside today's, in one process: that change's before row
 #   f_flags    XLA's GPU flags as this jaxlib lists them (XLA_FLAGS=--help) into OUT/xla_flags.txt
+#   i_one      issue 12's one-trial case (experiments/identifiability.py --case one, tau_d 5 ms):
+#              CMA-ES 24 x 50 and LM on jax.jacfwd (8 starts, LM_STEPS iterations, default 60)
+#              in one process, empty cache; needs the evosax wheels (benchmarks/README.md)
 # Each step runs bench_throughput.py (native MuJoCo baseline rows included) into OUT/<step>/;
 # the results come back as OUT/grad_compile.tar.gz (no PNGs).
 #
@@ -62,6 +65,13 @@ for s in "${steps[@]}"; do
         --variants explicit ;;
     e_paper) rm -rf /tmp/jc_grad_e
       bench e_paper /tmp/jc_grad_e "" -- --grad-batches "" --paper 10000 --paper-seconds 8 ;;
+    i_one) rm -rf /tmp/jc_grad_i
+      echo "== i_one: identifiability --case one (limit $(( $(left) - 10 )) s)"
+      MJX_RIDER_JAX_CACHE=/tmp/jc_grad_i PYTHONPATH="$root:${PYTHONPATH:-}" \
+        timeout -k 5 "$(( $(left) - 10 ))" "$PYTHON" "$root/experiments/identifiability.py" \
+        --case one --methods cmaes,lm_forward --lm-starts 8 --lm-steps "${LM_STEPS:-60}" \
+        --tau-d 0.005 --out "$out/i_one" 2>&1 | grep -v warp | tail -40
+      find "$out/i_one" -name 'ckpt_*' -delete ;;
     f_flags) XLA_FLAGS=--help "$PYTHON" -c "import jax; jax.numpy.zeros(1).block_until_ready()" \
       > "$out/xla_flags.txt" 2>&1; grep -c -- "--xla_gpu" "$out/xla_flags.txt" ;;
     *) echo "unknown step $s" >&2; exit 2 ;;
