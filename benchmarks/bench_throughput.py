@@ -111,7 +111,7 @@ VARIANTS = {
     "jacobian": "+ the Cholesky written out, the plain Euler advance; the tendon Jacobian "
                 "ten_J formed and multiplied (3331f15 to ad63951)",
     "points": "today's step with the point-force tendon route forced on (no ten_J; "
-              "kinematics.plan's default on a CPU backend only)",
+              "kinematics.plan's default on a CPU backend before 2026-12-24d)",
     "nochin": "today's step without the chin-chest contact's force (before 2026-12-23; "
               "mjx_rider.chin_contact not evaluated)",
     "quatframes": "the step of c6e4bdd: the frames through mjx's quaternion helpers (before "
@@ -120,12 +120,29 @@ VARIANTS = {
                   "autodiff (before 8628957)",
     "explicit": "today's step with the muscles explicit in the Euler step "
                 "(rollout.Settings(implicit_muscles=False): the default before 2026-12-24c)",
+    "fulljac": "today's step with the whole tendon Jacobian ten_J formed on the Jacobian route "
+               "(kinematics.plan(compact_jacobian=False): before 2026-12-24d; change 8)",
+    "gathersum": "today's step with the compact Jacobian's moments summed into tendons by a "
+                 "static gather (kinematics.Plan.ten_mov) instead of reshapes of grouped "
+                 "segments (the first form of change 8, 2026-12-24d)",
+    "qaccbarrier": "a candidate, not adopted: qacc materialised (an optimization barrier) "
+                   "before the Euler advance, so its fusion does not recompute the solve",
     "cholgrad": "today's step with the Cholesky solve's derivative by autodiff of the "
                 "written-out factor (before 2026-12-24b: no closed-form JVP; the forward "
                 "program is the same)",
 }
 # mjx's, as before
-_OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False)
+_OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False,
+            compact_jacobian=False)
+
+
+def _gather_jacobian_t(d, pl):
+    """``kinematics.compact_jacobian_t`` in its first form (the ``gathersum`` state): the
+    moving segments in segment order, summed into tendons by a static padded gather."""
+    from mjx_rider import kinematics as K
+
+    moment = K.moving_moments(d, pl, pl.mov_seg)
+    return jnp.sum(moment[:, pl.ten_mov] * jnp.asarray(pl.ten_mov_pad, moment.dtype), axis=-1)
 
 
 def _autodiff_solve(a, b):
@@ -197,7 +214,8 @@ def _quaternion_kinematics(m, d):
 
 @contextlib.contextmanager
 def variant(name: str):
-    """The step as it was before the changes after ``name`` (``VARIANTS``)."""
+    """The step as it was before the changes after ``name`` (``VARIANTS``); ``a+b``: both
+    states at once (candidates)."""
     import functools
 
     from mujoco import mjx
@@ -205,6 +223,29 @@ def variant(name: str):
     from mjx_rider import chin_contact
     from mjx_rider import kinematics as K
 
+    if "+" in name:
+        with contextlib.ExitStack() as stack:
+            for part in name.split("+"):
+                stack.enter_context(variant(part))
+            yield
+        return
+    if name == "gathersum":
+        saved_jt = K.compact_jacobian_t
+        K.compact_jacobian_t = _gather_jacobian_t
+        try:
+            yield
+        finally:
+            K.compact_jacobian_t = saved_jt
+        return
+    if name == "qaccbarrier":
+        saved_euler = K.euler
+        K.euler = lambda m, d, pl: saved_euler(
+            m, d.replace(qacc=jax.lax.optimization_barrier(d.qacc)), pl)
+        try:
+            yield
+        finally:
+            K.euler = saved_euler
+        return
     if name == "quatframes":  # c6e4bdd's step: the frames through mjx's quaternion helpers,
         # mjx's com_pos / com_vel / rne / _advance, the solve's derivative by autodiff
         from mujoco.mjx._src import forward, smooth
@@ -248,27 +289,26 @@ def variant(name: str):
         finally:
             chin_contact.generalised_force = saved_force
         return
+    # mjx_rider.kinematics as rollout sees it, with this state's stages and plan
+    ns = types.SimpleNamespace(**{k: getattr(K, k) for k in dir(K) if not k.startswith("__")})
     if name == "mjx":
-        ns = types.SimpleNamespace(fwd_position=lambda m, d, pl: mjx.fwd_position(m, d),
-                                   fwd_velocity=lambda m, d, pl, g=None: mjx.fwd_velocity(m, d),
-                                   fwd_acceleration=lambda m, d, pl: mjx.fwd_acceleration(m, d),
-                                   fwd_actuation=lambda m, d, pl, g=None: mjx.fwd_actuation(m, d),
-                                   euler=lambda m, d, pl: mjx.euler(m, d),
-                                   kinematics=mjx.kinematics, Plan=K.Plan,
-                                   plan=functools.partial(K.plan, lean_jacobian=False))
+        ns.__dict__.update(fwd_position=lambda m, d, pl: mjx.fwd_position(m, d),
+                           fwd_velocity=lambda m, d, pl, g=None: mjx.fwd_velocity(m, d),
+                           fwd_acceleration=lambda m, d, pl: mjx.fwd_acceleration(m, d),
+                           fwd_actuation=lambda m, d, pl, g=None: mjx.fwd_actuation(m, d),
+                           euler=lambda m, d, pl: mjx.euler(m, d),
+                           kinematics=mjx.kinematics, tendon_route=lambda d, pl: None,
+                           plan=functools.partial(K.plan, lean_jacobian=False,
+                                                  compact_jacobian=False))
     else:
         opts = {"kinematics": dict(lean_tendons=False, skip_armature=False, xfrc=True, **_OLD),
                 "armature": dict(lean_tendons=False, xfrc=True, **_OLD),
                 "passive": _OLD,
-                "solve": dict(lean_solve=False, lean_jacobian=False),
-                "jacobian": dict(lean_jacobian=False),
-                "points": dict(lean_jacobian=True)}[name]
-        ns = types.SimpleNamespace(**{k: getattr(K, k) for k in ("fwd_position", "fwd_velocity",
-                                                                  "fwd_acceleration",
-                                                                  "fwd_actuation", "euler",
-                                                                  "kinematics", "Plan",
-                                                                  "end_wrenches")},
-                                   plan=functools.partial(K.plan, **opts))
+                "solve": dict(lean_solve=False, lean_jacobian=False, compact_jacobian=False),
+                "jacobian": dict(lean_jacobian=False, compact_jacobian=False),
+                "points": dict(lean_jacobian=True),
+                "fulljac": dict(compact_jacobian=False)}[name]
+        ns.plan = functools.partial(K.plan, **opts)
     saved = rollout.kinematics
     rollout.kinematics = ns
     try:

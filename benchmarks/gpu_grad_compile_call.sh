@@ -15,6 +15,17 @@
 #   e_paper    the paper row (10,000 sets x 4 scenarios x 8 s, compile included), empty cache
 #   h_explicit the forward 65,536 row with the step before the implicit muscle term
 #              (--variants explicit) beside today's, in one process: that change's before row
+#   j_fulljac  forward 65,536 and gradient 1024 rows of today's step (the compact tendon
+#              Jacobian, change 8 of mjx_rider.kinematics) and the forward row of the step before
+#              it (--variants fulljac: the whole ten_J formed) in one process, empty cache
+#   k_fulljac  the gradient 1024 row with --step-variant fulljac, empty cache: that change's
+#              gradient before row, in its own process (its cold compile beside j_fulljac's)
+#   m_candidates the forward 65,536 row of today's step and of each state in CANDIDATES (a
+#              comma list of bench_throughput --variants; default fulljac, gathersum and the
+#              candidate qaccbarrier) in one process, empty cache
+#   n_sweep    forward against batch (SWEEP, default 1,4096,16384,32768,98304,131072) and
+#              gradients at 64 and 1024 sets, one process, empty cache, plots (kept)
+#   l_profile  the step's kernels by stage at 65,536 worlds (gpu_kernel_profile.py)
 #   f_flags    XLA's GPU flags as this jaxlib lists them (XLA_FLAGS=--help) into OUT/xla_flags.txt
 #   i_one      issue 12's one-trial case (experiments/identifiability.py --case one, tau_d 5 ms):
 #              CMA-ES 24 x 50 and LM on jax.jacfwd (8 starts, LM_STEPS iterations, default 60)
@@ -72,11 +83,28 @@ for s in "${steps[@]}"; do
         --case one --methods cmaes,lm_forward --lm-starts 8 --lm-steps "${LM_STEPS:-60}" \
         --tau-d 0.005 --out "$out/i_one" 2>&1 | grep -v warp | tail -40
       find "$out/i_one" -name 'ckpt_*' -delete ;;
+    j_fulljac) rm -rf /tmp/jc_grad_j
+      bench j_fulljac /tmp/jc_grad_j 65536 -- --grad-batches 1024 --paper 0 --before 65536 \
+        --variants fulljac ;;
+    k_fulljac) rm -rf /tmp/jc_grad_k
+      bench k_fulljac /tmp/jc_grad_k "" -- --grad-batches 1024 --paper 0 --step-variant fulljac ;;
+    m_candidates) rm -rf /tmp/jc_grad_m
+      bench m_candidates /tmp/jc_grad_m 65536 -- --grad-batches "" --paper 0 --before 65536 \
+        --variants "${CANDIDATES:-fulljac,gathersum,qaccbarrier}" ;;
+    n_sweep) rm -rf /tmp/jc_grad_n
+      bench n_sweep /tmp/jc_grad_n "${SWEEP:-1,4096,16384,32768,98304,131072}" -- \
+        --grad-batches 64,1024 --paper 0 ;;
+    l_profile) rm -rf /tmp/jc_grad_l
+      echo "== l_profile: kernels at 65,536 worlds (limit $(( $(left) - 10 )) s)"
+      XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" MJX_RIDER_JAX_CACHE=/tmp/jc_grad_l \
+        PYTHONPATH="$root:${PYTHONPATH:-}" timeout -k 5 "$(( $(left) - 10 ))" "$PYTHON" \
+        "$here/gpu_kernel_profile.py" --batch 65536 --steps 4 --out "$out/l_profile" 2>&1 \
+        | grep -v warp | tail -40 ;;
     f_flags) XLA_FLAGS=--help "$PYTHON" -c "import jax; jax.numpy.zeros(1).block_until_ready()" \
       > "$out/xla_flags.txt" 2>&1; grep -c -- "--xla_gpu" "$out/xla_flags.txt" ;;
     *) echo "unknown step $s" >&2; exit 2 ;;
   esac
 done
-find "$out" -name '*.png' -delete
+find "$out" -name '*.png' ! -path '*/n_sweep/*' -delete
 tar -czf /tmp/grad_compile.tar.gz -C "$out" . && mv /tmp/grad_compile.tar.gz "$out/"
 echo "== done after $((SECONDS - t0)) s"

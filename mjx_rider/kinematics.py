@@ -2,7 +2,7 @@
 
 The step of ``mjx_rider.rollout`` runs :func:`fwd_position`, :func:`fwd_velocity`,
 :func:`fwd_actuation`, :func:`fwd_acceleration` and :func:`euler`: the same ``mujoco.mjx``
-stages in the same order as ``mjx``'s, with six changes, each checked against ``mjx`` and
+stages in the same order as ``mjx``'s, with eight changes, each checked against ``mjx`` and
 native MuJoCo (``tests/test_kinematics.py``):
 
 1. **Body frames computed once per body** (:func:`kinematics`). ``mjx``'s ``smooth.kinematics``
@@ -58,11 +58,11 @@ native MuJoCo (``tests/test_kinematics.py``):
    point forces along it, whose wrenches are summed per body, then over the bodies each dof
    moves, and dotted with ``cdof``. That is 2 x 3 numbers a segment end instead of ``nv``: for
    the rider 152 segments x 2 ends x 6 against x 12 dofs, and no (76, 12) ``ten_J`` written and
-   read back. ``d._impl.ten_J`` then keeps the template's zeros. By default the plan takes this
-   route on a CPU backend only: there a step ran 1.5-2x faster; on an H100 at 65,536 worlds it
-   ran 24 % slower (12.6 against 16.5 M world-steps/s: XLA recomputed the site positions in
-   the velocity kernel with the batch axis minor; ``benchmarks/results/gpu_2026-12-23b.md``).
-   ``plan(lean_jacobian=True / False)`` forces either route.
+   read back. ``d._impl.ten_J`` then keeps the template's zeros. On the 2-core CPU a step ran
+   1.5-2x faster than with the whole ``ten_J``; on an H100 at 65,536 worlds it ran 24 % slower
+   (12.6 against 16.5 M world-steps/s: XLA recomputed the site positions in the velocity kernel
+   with the batch axis minor; ``benchmarks/results/gpu_2026-12-23b.md``). Change 8 is faster
+   than it on both, so this route is taken only when asked: ``plan(lean_jacobian=True)``.
 7. **Centre-of-mass quantities without tree scans** (:func:`com_pos`, :func:`com_vel`).
    ``mjx``'s ``smooth.com_pos`` and ``com_vel`` walk the tree level by level
    (``scan.body_tree``: a gather, a vmapped body function and a scatter per level). For hinge
@@ -74,6 +74,19 @@ native MuJoCo (``tests/test_kinematics.py``):
    (com_vel 148 against 1,680, com_pos 397 against 1,005); the reverse pass shrinks in
    proportion. :func:`rne` does the same for ``smooth.rne``'s bias forces (gravity and
    velocity products, no ``qacc`` term).
+8. **A compact tendon Jacobian** (:func:`compact_jacobian_t`). Where ``ten_J`` is formed
+   (change 6's route not taken) and read only by the step itself (change 6's conditions), only
+   its nonzero part is formed: the rows of ``ten_J^T`` for ``Plan.tendon_dofs`` (the dofs that
+   change some tendon's length: the rider's 6 neck dofs of 12), from the segments whose ends
+   lie on different bodies (114 of 152), dofs major and tendons minor, which is the layout its
+   three readers (tendon velocities, actuator forces, the implicit muscle term) reduce over.
+   Change 2's ``_segments`` wrote a (152, 12) moment per world and gathered it into a (76, 12)
+   ``ten_J`` through transposes: on an H100 at 65,536 worlds that tendon stage was 35 % of a
+   step (``benchmarks/results/gpu_2026-12-24c.md``). ``plan(compact_jacobian=False)`` keeps it.
+   On an H100 at 65,536 worlds the step ran 13 % faster than with the whole ``ten_J`` in the
+   same process (20.0 against 17.7 M world-steps/s), and on the 2-core CPU 3.5-4.6x faster than
+   that and 2.0-3.1x faster than change 6's route at 1-64 worlds, a 4-world gradient 1.4x
+   (``benchmarks/results/gpu_2026-12-24d.md``). It is the default on every backend.
 
 :func:`plan` reads the static structure these need from the host ``MjModel``; hinge and slide
 joints only and no mocap bodies (what the rider has): anything else is refused.
@@ -136,6 +149,13 @@ class Plan(NamedTuple):
     # bodies its path's sites lie on (a dof that moves a whole path moves it rigidly); the
     # tendon Jacobian's other columns are zero (tendon_jacobian)
     tendon_dofs: np.ndarray = np.zeros(0, int)
+    # the compact Jacobian (compact_jacobian_t: change 8): ten_J^T's tendon_dofs rows only,
+    # over the segments whose ends lie on different bodies (the others add nothing)
+    compact: bool = False  # formed instead of ten_J (not with point_forces)
+    mov_seg: np.ndarray = np.zeros(0, int)  # (nmov,) the moving segments
+    ten_mov: np.ndarray = np.zeros((0, 0), int)  # (ntendon, kmov) a tendon's moving segments
+    # (indices into mov_seg); padding points at 0 ...
+    ten_mov_pad: np.ndarray = np.zeros((0, 0))  # ... with weight 0 here
 
 
 DENSE_NV = 16  # the largest nv whose Cholesky is written out (dense_solve)
@@ -173,17 +193,18 @@ def plan(
     lean_passive: bool = True,
     lean_actuation: bool = True,
     lean_solve: bool = True,
-    lean_jacobian: bool | None = None,
+    lean_jacobian: bool = False,
+    compact_jacobian: bool = True,
 ) -> Plan:
     """The :class:`Plan` of a host model. ``lean_tendons=False`` / ``skip_armature=False`` /
     ``lean_passive=False`` / ``lean_actuation=False`` / ``lean_solve=False`` /
-    ``lean_jacobian=False`` keep ``mjx``'s own tendon stage / armature terms / passive forces /
-    actuation / Cholesky and Euler step / the tendon Jacobian ``ten_J`` (the before rows of
-    the benchmarks); ``lean_jacobian=None`` (the default) drops the Jacobian on a CPU backend
-    only (``jax.default_backend()``), where it measured faster, and keeps it on a GPU, where
-    the point-force route measured slower (module docstring, change 6); ``xfrc=True`` keeps
-    ``mjx``'s accumulation of ``xfrc_applied`` (the rider never sets it: its ``mjx.Data`` is
-    rebuilt each step)."""
+    ``compact_jacobian=False`` keep ``mjx``'s own tendon stage / armature terms / passive
+    forces / actuation / Cholesky and Euler step / the whole tendon Jacobian ``ten_J`` (the
+    before rows of the benchmarks); ``lean_jacobian=True`` takes change 6's point-force route
+    (no Jacobian) where the model allows it, else change 8's compact Jacobian is formed (the
+    default: faster than either on the 2-core CPU and on an H100, module docstring);
+    ``xfrc=True`` keeps ``mjx``'s accumulation of ``xfrc_applied`` (the rider never sets it:
+    its ``mjx.Data`` is rebuilt each step)."""
     armature = bool(np.any(mj.tendon_armature != 0)) or not skip_armature
     sites = mj.ntendon > 0 and bool(np.all(mj.wrap_type == _SITE)) and lean_tendons
     anc = np.zeros((mj.nbody, mj.nv))  # anc[b, j]: dof j moves body b
@@ -221,19 +242,18 @@ def plan(
         and mj.opt.density == 0
     )
     actuation = _plain_tendon_motors(mj) if lean_actuation else None
-    # the tendon Jacobian has no reader when the tendons drive nothing but plain motors
-    # (no armature, tendon springs, dampers or limits): module docstring, change 6
-    if lean_jacobian is None:
-        lean_jacobian = jax.default_backend() == "cpu"
-    points = (
+    # ten_J has no reader but the step's own: tendon velocities, actuator forces and the
+    # implicit muscle term (no armature, tendon springs, dampers or limits, plain motors)
+    own = (
         sites
-        and lean_jacobian
         and actuation is not None
         and not armature
         and not np.any(mj.tendon_stiffness)
         and not np.any(mj.tendon_damping)
         and not np.any(mj.tendon_limited)
     )
+    points = own and lean_jacobian
+    compact = own and not points and compact_jacobian
     # every segment end, sorted by its body (stable: segment order within a body)
     ends = [(b, k, e) for k in range(len(segs)) for e in (0, 1) for b in [body[k, e]]]
     ends.sort(key=lambda x: x[0])
@@ -280,7 +300,26 @@ def plan(
         ten_end_pad,
         anc.T.copy(),
         _tendon_dofs(mj, anc),
+        bool(compact),
+        *_moving_segments(seg_moving, ten_seg, ten_pad),
     )
+
+
+def _moving_segments(seg_moving, ten_seg, ten_pad):
+    """(:attr:`Plan.mov_seg`, :attr:`Plan.ten_mov`, :attr:`Plan.ten_mov_pad`)."""
+    mov = np.flatnonzero(seg_moving)
+    where = np.full(len(seg_moving), -1)
+    where[mov] = np.arange(len(mov))
+    per = [
+        [int(where[k]) for k, w in zip(ks, ws) if w and where[k] >= 0]
+        for ks, ws in zip(ten_seg, ten_pad)
+    ]
+    kmov = max((len(x) for x in per), default=0)
+    ten_mov = np.zeros((len(per), kmov), int)
+    pad = np.zeros((len(per), kmov))
+    for t, x in enumerate(per):
+        ten_mov[t, : len(x)], pad[t, : len(x)] = x, 1.0
+    return mov, ten_mov, pad
 
 
 def _tendon_dofs(mj: mujoco.MjModel, anc: np.ndarray) -> np.ndarray:
@@ -669,6 +708,71 @@ def _segments(d: mjx.Data, pl: Plan):
     return _to_tendons(length, pl), _to_tendons(moment, pl)
 
 
+def moving_moments(d: mjx.Data, pl: Plan, seg: np.ndarray) -> jax.Array:
+    """(len(pl.tendon_dofs), len(seg)) the moments of the segments ``seg`` (each with its ends
+    on different bodies) about the dofs ``pl.tendon_dofs``: per dof ``j`` and segment ``s``,
+    ``lin_j . v_s (m1 - m0) + ang_j . (m1 w1 - m0 w0)`` with ``v_s`` its unit vector from end 0
+    to end 1, ``w_e = (p_e - c_e) x v_s`` at its ends and ``m_e`` the static mask of the dofs
+    that move end ``e``'s body; element-wise, the dofs major and the segments minor."""
+    ix = pl.tendon_dofs
+    p = d.site_xpos[pl.seg_site[seg]]  # (n, 2, 3)
+    _, vec = _length_and_unit(p[:, 1] - p[:, 0], jnp.array([1.0, 0.0, 0.0], p.dtype))
+    w = jnp.cross(p - d.subtree_com[pl.seg_root[seg]], vec[:, None])  # (n, 2, 3)
+    ang, lin = d.cdof[ix, :3], d.cdof[ix, 3:]  # (k, 3) each
+    m0, m1 = (jnp.asarray(pl.seg_mask[seg][:, e][:, ix].T, p.dtype) for e in (0, 1))  # (k, n)
+
+    def dot(a, b):  # (k, 3) x (n, 3) -> (k, n), element-wise
+        return sum(a[:, c, None] * b[None, :, c] for c in range(3))
+
+    lv = dot(lin, vec)
+    return m1 * (lv + dot(ang, w[:, 1])) - m0 * (lv + dot(ang, w[:, 0]))
+
+
+def compact_jacobian_t(d: mjx.Data, pl: Plan) -> jax.Array:
+    """(len(pl.tendon_dofs), ntendon) the rows ``pl.tendon_dofs`` of ``ten_J^T`` (its other
+    rows are zero), from the moving segments only (change 8, :func:`moving_moments`). The sum
+    into tendons is by reshapes: the segments are taken in the order of their tendons grouped
+    by how many moving segments they have (tendon-major within a group), each group's moments
+    are summed over a reshaped minor axis, and the groups, concatenated, are put back in tendon
+    order by a static permutation. (A static gather of the moments by ``pl.ten_mov`` ran 5 %
+    slower on an H100: ``benchmarks/results/gpu_2026-12-24d.md``.) The rider: 6 x 114
+    moments instead of ``_segments``' 12 x 152 x 2, and a (6, 76) result instead of (76, 12)."""
+    count = pl.ten_mov_pad.sum(1).astype(int)
+    groups = [(k, np.flatnonzero(count == k)) for k in np.unique(count)]
+    seg = pl.mov_seg[np.concatenate([pl.ten_mov[t, :k].ravel() for k, t in groups])]
+    moment = moving_moments(d, pl, seg)  # (k, nmov), grouped
+    parts, a = [], 0
+    for k, t in groups:
+        if k == 0:  # tendons whose path lies on one body
+            parts.append(jnp.zeros((moment.shape[0], t.size), moment.dtype))
+            continue
+        parts.append(moment[:, a : a + k * t.size].reshape(-1, t.size, k).sum(-1))
+        a += k * t.size
+    order = np.concatenate([t for _, t in groups])
+    return jnp.concatenate(parts, axis=1)[:, np.argsort(order)]
+
+
+def tendon_route(d: mjx.Data, pl: Plan) -> jax.Array | None:
+    """What a step computes once after the position stage for its tendon velocities, actuator
+    forces and implicit muscle term: the segment ends' wrench rows where ``pl.point_forces``
+    (:func:`end_wrenches`), the compact Jacobian where ``pl.compact``
+    (:func:`compact_jacobian_t`), else None (``d._impl.ten_J`` is read)."""
+    if pl.point_forces:
+        return end_wrenches(d, pl)
+    if pl.compact:
+        return compact_jacobian_t(d, pl)
+    return None
+
+
+def _to_dofs(x: jax.Array, ix: np.ndarray, nv: int) -> jax.Array:
+    """(nv, ...) with ``x`` (len(ix), ...) in the rows ``ix`` and zeros elsewhere (a pad where
+    ``ix`` is a block)."""
+    if ix.size and np.array_equal(ix, np.arange(ix[0], ix[0] + ix.size)):
+        widths = ((int(ix[0]), nv - int(ix[-1]) - 1),) + ((0, 0),) * (x.ndim - 1)
+        return jnp.pad(x, widths)
+    return jnp.zeros((nv,) + x.shape[1:], x.dtype).at[ix].set(x)
+
+
 def end_wrenches(d: mjx.Data, pl: Plan) -> jax.Array:
     """(nend, 6) per segment end, in the plan's body order: ``[r x u, u]``, with ``u`` the unit
     vector from the segment's other end to this one and ``r`` the end's offset from its com
@@ -721,6 +825,11 @@ def tendon_jacobian_t(
     2-core CPU with J and J^T C J as batched dots (experiments/README.md)."""
     nv = d.cdof.shape[0]
     dofs = np.arange(nv) if dofs is None else np.asarray(dofs, int)
+    if pl.compact:
+        jt = compact_jacobian_t(d, pl) if g is None else g
+        if np.array_equal(dofs, pl.tendon_dofs):
+            return jt
+        return _to_dofs(jt, pl.tendon_dofs, nv)[dofs]
     if not pl.point_forces:
         return d._impl.ten_J[:, dofs].T
     g = end_wrenches(d, pl) if g is None else g  # (nend, 6), ends sorted by body
@@ -755,7 +864,7 @@ def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     other layouts, the per-segment quantities as (component, segment) rows with the tendon
     sum fused or by equal-count groups, and an earlier per-tendon-slot one, were each slower on
     an H100: benchmarks/results/gpu_2026-12-22d.md.)"""
-    if pl.point_forces:  # no reader of ten_J (change 6): the template's zeros stay
+    if pl.point_forces or pl.compact:  # no reader of ten_J (changes 6, 8): template's zeros
         ten_length, ten_j = _to_tendons(_geometry(d, pl)[1], pl), d._impl.ten_J
     else:
         ten_length, ten_j = _segments(d, pl)
@@ -805,12 +914,15 @@ def _rowdot(a, b):  # (n, k) x (k,) -> (n,) as a reduction over the minor axis, 
 
 def fwd_velocity(m: mjx.Model, d: mjx.Data, pl: Plan, g: jax.Array | None = None) -> mjx.Data:
     """``mjx.fwd_velocity`` with the changes of the module docstring; ``g``: the step's
-    :func:`end_wrenches` where ``pl.point_forces`` (computed here when not given)."""
+    :func:`tendon_route` (computed here when not given)."""
     with jax.named_scope("fwd_velocity"):
         with jax.named_scope("com_vel"):
             d = com_vel(m, d)
         if pl.point_forces:
             ten_velocity = path_velocity(d, pl, end_wrenches(d, pl) if g is None else g)
+        elif pl.compact:
+            jt = compact_jacobian_t(d, pl) if g is None else g
+            ten_velocity = jnp.sum(jt * d.qvel[pl.tendon_dofs][:, None], axis=0)
         else:
             ten_velocity = _rowdot(d._impl.ten_J, d.qvel)
         if pl.actuation is None:
@@ -847,6 +959,9 @@ def fwd_actuation(m: mjx.Model, d: mjx.Data, pl: Plan, g: jax.Array | None = Non
         )
         if pl.point_forces:
             qfrc = path_forces(d, pl, end_wrenches(d, pl) if g is None else g, per_tendon)
+        elif pl.compact:
+            jt = compact_jacobian_t(d, pl) if g is None else g
+            qfrc = _to_dofs(jnp.sum(jt * per_tendon, axis=-1), pl.tendon_dofs, d.qvel.shape[0])
         else:
             qfrc = jnp.sum(d._impl.ten_J * per_tendon[:, None], axis=0)
         return d.replace(

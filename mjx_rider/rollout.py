@@ -207,8 +207,8 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
     ref = ref._replace(veh_pos=ref.veh_pos.at[:3].set(0.0))
     d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
     d = kinematics.fwd_position(mx, d, prog.plan)  # mjx's, leaner (mjx_rider.kinematics)
-    # the segment ends' wrench rows, once a step, where no tendon Jacobian is formed
-    g = kinematics.end_wrenches(d, prog.plan) if prog.plan.point_forces else None
+    # the segment ends' wrench rows or the compact tendon Jacobian, once a step
+    g = kinematics.tendon_route(d, prog.plan)
     d = kinematics.fwd_velocity(mx, d, prog.plan, g)
     sensors = plant.read_sensors(
         st,

@@ -190,29 +190,41 @@ def _ours(mj: mujoco.MjModel, mx, q, v, u, **plan_kw) -> dict:
     }
 
 
+ROUTES = {  # plan() options of each tendon route, and the Plan flags they give
+    "full": (dict(lean_jacobian=False, compact_jacobian=False), (False, False)),
+    "compact": (dict(lean_jacobian=False), (False, True)),
+    "points": (dict(lean_jacobian=True), (True, False)),
+}
+
+
 @pytest.mark.parametrize(
-    "which,jacobian",
+    "which,route",
     [
-        ("small", True),
-        ("motors", False),
-        ("motors", True),
-        ("trees", True),
-        ("rider", False),
-        ("rider", True),
+        ("small", "full"),
+        ("motors", "full"),
+        ("motors", "compact"),
+        ("motors", "points"),
+        ("trees", "full"),
+        ("rider", "full"),
+        ("rider", "compact"),
+        ("rider", "points"),
     ],
 )
-def test_stages_match_native_mujoco(which, jacobian):
-    """Every stage's output against mj_forward; with the tendon Jacobian formed
-    (``lean_jacobian=False``) and, where the model allows it (plain tendon motors: motors,
-    rider), without it: tendon velocities and actuator forces through the path's sites, and
-    the tendon Jacobian that the implicit muscle step builds from them
+def test_stages_match_native_mujoco(which, route):
+    """Every stage's output against mj_forward, on each tendon route the model allows: the
+    whole tendon Jacobian formed (``full``), only its nonzero rows (``compact``, the
+    default), or none (``points``: tendon velocities and actuator forces through the path's
+    sites); and the tendon Jacobian the implicit muscle step builds from each
     (``kinematics.tendon_jacobian``)."""
     mj = _load(which)
     mx = mjx.put_model(mj)
-    points = K.plan(mj, lean_jacobian=not jacobian).point_forces
-    assert points == (not jacobian)  # the plan takes the route asked for
+    kw, flags = ROUTES[route]
+    pl = K.plan(mj, **kw)
+    if which in ("small", "trees"):  # a joint motor / no tendons: only mjx's route
+        flags = (False, False)
+    assert (pl.point_forces, pl.compact) == flags  # the plan takes the route asked for
     for q, v, u in zip(*_states(mj, 3, seed=7)):
-        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, lean_jacobian=not jacobian)
+        want, got = _native(mj, q, v, u), _ours(mj, mx, q, v, u, **kw)
         # the implicit muscle step forms only the Plan's tendon dofs: the others are zero
         others = np.setdiff1d(np.arange(mj.nv), K.plan(mj).tendon_dofs)
         assert np.max(np.abs(want["ten_J"][:, others]), initial=0.0) < 1e-12, which  # round-off
@@ -238,22 +250,25 @@ def test_small_model_exercises_the_cases():
     assert not pl.point_forces  # the joint motor needs the transmission's moments
     mo = K.plan(mujoco.MjModel.from_xml_string(MOTORS))
     assert list(mo.actuation) == [0, 2, 1] and not mo.no_passive and mo.euler_damping
-    assert mo.point_forces  # joint springs do not read ten_J
+    assert mo.compact and not mo.point_forces  # joint springs do not read ten_J
+    assert K.plan(mujoco.MjModel.from_xml_string(MOTORS), lean_jacobian=True).point_forces
     mmo = mujoco.MjModel.from_xml_string(MOTORS)
     starts = [a for a, _ in mo.body_ends]
     assert starts == sorted(starts) and mo.body_ends[-1][1] == 2 * len(mo.seg_site)
     for b, (a, z) in enumerate(mo.body_ends):  # each body's slice holds exactly its ends
         assert np.all(mmo.site_bodyid[mo.end_site[a:z]] == b)
     rider = K.plan(M.load().mj)  # every shortcut holds for the rider
-    assert rider.site_tendons and rider.no_passive and rider.dense_solve and rider.point_forces
+    assert rider.site_tendons and rider.no_passive and rider.dense_solve and rider.compact
     assert rider.actuation is not None and not rider.euler_damping and not rider.armature
     for xml in (
         SMALL.replace('<spatial name="t2">', '<spatial name="t2" stiffness="5">'),
         SMALL.replace('<spatial name="t2">', '<spatial name="t2" limited="true" range="0 1">'),
-    ):  # a tendon spring or limit reads ten_J: it is formed again
-        assert not K.plan(
-            mujoco.MjModel.from_xml_string(xml.replace('<motor joint="h1"/>', ""))
-        ).point_forces
+    ):  # a tendon spring or limit reads ten_J: it is formed again, whole
+        other = mujoco.MjModel.from_xml_string(xml.replace('<motor joint="h1"/>', ""))
+        assert not K.plan(other).compact and not K.plan(other, lean_jacobian=True).point_forces
+    assert not rider.point_forces and list(rider.tendon_dofs) == list(range(6, 12))
+    assert rider.mov_seg.size == 114 and rider.ten_mov_pad.sum() == 114
+    assert rider.ten_mov.shape == (76, 3)
     assert {int(t) for t in mj.jnt_type} == {
         int(mujoco.mjtJoint.mjJNT_SLIDE),
         int(mujoco.mjtJoint.mjJNT_HINGE),
@@ -276,9 +291,11 @@ def test_rider_stages_match_mjx_batched():
         d = K.fwd_velocity(mx, K.fwd_position(mx, d0.replace(qpos=q, qvel=v, ctrl=u), pl), pl)
         return K.fwd_acceleration(mx, K.fwd_actuation(mx, d, pl), pl)
 
-    jac = K.plan(mj, lean_jacobian=False)
+    jac = K.plan(mj, compact_jacobian=False)
     a, b = jax.jit(jax.vmap(ref))(q, v, u), jax.jit(jax.vmap(ours))(q, v, u)
     c = jax.jit(jax.vmap(functools.partial(ours, pl=jac)))(q, v, u)
+    points = K.plan(mj, lean_jacobian=True)
+    e = jax.jit(jax.vmap(functools.partial(ours, pl=points)))(q, v, u)
     for name in (
         "xpos",
         "xquat",
@@ -290,7 +307,7 @@ def test_rider_stages_match_mjx_batched():
         "_impl.ten_velocity",
     ):
         x = np.asarray(operator.attrgetter(name)(a))
-        for got in (b, c):
+        for got in (b, c, e):
             y = np.asarray(operator.attrgetter(name)(got))
             np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10 * np.abs(x).max(), err_msg=name)
     np.testing.assert_allclose(c._impl.ten_J, a._impl.ten_J, atol=1e-12)
@@ -429,3 +446,28 @@ def test_chol_solve_derivative_is_the_solve_s_against_central_differences():
     )
     ainv = np.linalg.inv(a)
     np.testing.assert_allclose(np.asarray(xs[1]), 2 * ainv.T @ (ainv @ (2 * b)), rtol=1e-10)
+
+
+def test_rollout_is_the_same_on_every_tendon_route(monkeypatch):
+    """A rollout of the active rider through the sled's onset (the implicit muscle term reads
+    the tendon Jacobian) gives the same trajectory on the three tendon routes, float64."""
+    from mjx_rider import rollout
+    from mjx_rider import scenarios as sc
+    from mjx_rider.params import default_params
+
+    model = M.load()
+    scen = sc.sled(model.dt, lead_in=0.05).truncated(0.15)
+    mx = rollout.put_model(model)
+    plan = K.plan
+    out = {}
+    for route, (kw, flags) in ROUTES.items():
+        monkeypatch.setattr(K, "plan", functools.partial(plan, **kw))
+        assert (K.plan(model.mj).point_forces, K.plan(model.mj).compact) == flags, route
+        ro = rollout.make_rollout(model, rollout.Settings(record_every=1))
+        res = jax.jit(lambda p, drive, ro=ro: ro(mx, p, drive))(default_params(), scen.drive())
+        assert rollout.status_names(res.status) == ["ok"], route
+        out[route] = np.concatenate([res.out.neck_angles, res.out.activation], axis=1)
+    moved = np.ptp(out["full"][:, :-5], axis=0).max()
+    assert moved > 0.1, moved  # the neck moves in this window (deg)
+    for route in ("compact", "points"):
+        np.testing.assert_allclose(out[route], out["full"], rtol=0, atol=1e-10, err_msg=route)
