@@ -208,7 +208,8 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
     d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
     d = kinematics.fwd_position(mx, d, prog.plan)  # mjx's, leaner (mjx_rider.kinematics)
     # the segment ends' wrench rows or the compact tendon Jacobian, once a step
-    g = kinematics.tendon_route(d, prog.plan)
+    with jax.named_scope("tendon_route"):
+        g = kinematics.tendon_route(d, prog.plan)
     d = kinematics.fwd_velocity(mx, d, prog.plan, g)
     sensors = plant.read_sensors(
         st,
