@@ -71,3 +71,63 @@ def test_filter_removes_the_sub_step_delay_artefact():
     raw, filt = defect(0.0), defect(0.005)
     assert raw > 0.05  # the artefact: > 5 % within one step of delay
     assert filt < raw / 10
+
+
+def _integrators(p, pitch, start=(0.0, 0.0)):
+    """The flexor and extensor integrators after each step of a head-pitch sequence (rad),
+    from the integrator values ``start``."""
+    angles = jnp.stack([jnp.asarray(pitch), jnp.zeros(len(pitch)), jnp.zeros(len(pitch))], 1)
+
+    def step(st, a):
+        st, _ = control.controller_update(p, st, a, DT)
+        return st, st.integ[:2]
+
+    st = control.controller_init(0, angles[0])
+    st = st._replace(integ=st.integ.at[:2].set(jnp.asarray(start, st.integ.dtype)))
+    _, integ = jax.lax.scan(step, st, angles)
+    return np.asarray(integ)
+
+
+@pytest.mark.parametrize("antiwindup", [0.0, 10.0])
+def test_antagonist_integrators_keep_their_weighted_sum_until_one_output_clips(antiwindup):
+    """The flexor PID integrates -pitch and the extensor PID +pitch, so while neither output
+    clips, ``ki_e * I_f + ki_f * I_e`` is constant (the algebra of ``_pid_step``). Where an
+    output is clipped at 0, back-calculation raises its integrator and nothing lowers the
+    other: the sum, the pair's co-contraction, ratchets up (experiments/rest_activation.py).
+    Without anti-windup it stays constant through the clipping too."""
+    kf, ke = rp.PID(0.5, 20.0, 0.0), rp.PID(0.8, 30.0, 0.0)
+    zero = rp.PID(0.0, 0.0, 0.0)
+    p = rp.default_params(flexor=kf, extensor=ke, roll=zero, yaw=zero, delay=0.0,
+                          antiwindup=antiwindup, tau_d=0.0)
+    t = np.arange(2000) * DT
+
+    def weighted(integ):
+        return ke.ki * integ[:, 0] + kf.ki * integ[:, 1]
+
+    small = 0.002 * np.sin(2 * np.pi * 2.0 * t)  # both outputs inside (0, 1) throughout
+    integ = _integrators(p, small, start=(0.3, 0.3))
+    assert integ.min() > 0.25 and integ.max() < 0.35
+    np.testing.assert_allclose(weighted(integ), ke.ki * 0.3 + kf.ki * 0.3, rtol=1e-9)
+    big = 0.2 * np.sin(2 * np.pi * 2.0 * t)  # each output clipped at 0 half the time
+    s = weighted(_integrators(p, big))
+    if antiwindup:
+        assert s[-1] > s[0] + 1.0  # the ratchet: co-contraction up
+        assert np.all(np.diff(s) >= -1e-9)  # and never down
+    else:
+        np.testing.assert_allclose(s, 0.0, atol=1e-9)
+
+
+def test_rest_activation_script_writes_its_table(tmp_path):
+    """experiments/rest_activation.py on a 1 s standstill: the file it writes has a row per set
+    and case, and with the reflex off every set rests where its (shared) plant puts it."""
+    from _helpers import load_experiment
+
+    mod = load_experiment("rest_activation")
+    out = tmp_path / "t.md"
+    assert mod.main(["--duration", "1", "--out", str(out)]) == 0
+    rows = [r for r in out.read_text().splitlines() if r.startswith("| ") and "---" not in r]
+    body = [r.split(" | ") for r in rows[1:]]
+    assert len(body) == 3 * len(mod.load_sets())
+    off = {r[3] for r in body if r[1] == "feedback = 0"}  # head pitch at the end
+    assert len(off) == 1 and abs(float(off.pop())) > 5.0, off  # the tone's posture, not upright
+    assert all(r[2] == "ok" for r in body)
