@@ -246,6 +246,22 @@ def _interrupt(signum, frame):  # SIGTERM -> the same clean stop as Ctrl-C
     raise KeyboardInterrupt
 
 
+def _unraisable_interrupt(hook):
+    """A ``sys.unraisablehook`` for a command's run: a Ctrl-C whose ``KeyboardInterrupt`` landed
+    in a callback Python cannot raise from (JAX's garbage-collection callback: it printed a
+    traceback and the interrupt was lost) is delivered again to the main thread, so the command
+    stops with its one-line message; any other unraisable exception goes to ``hook``."""
+    import _thread
+
+    def quiet(unraisable):
+        if isinstance(unraisable.exc_value, KeyboardInterrupt):
+            _thread.interrupt_main()
+            return
+        hook(unraisable)
+
+    return quiet
+
+
 STOP_GRACE_ENV = "MJX_RIDER_STOP_GRACE"
 
 
@@ -320,6 +336,7 @@ def run_command(parser: argparse.ArgumentParser, argv: list[str] | None = None) 
     a = parser.parse_args(argv)
     setup_jax(a.x64)
     old = signal.signal(signal.SIGTERM, _interrupt)
+    old_hook, sys.unraisablehook = sys.unraisablehook, _unraisable_interrupt(sys.unraisablehook)
     if getattr(a, "resumable", False):
         msg = (
             f"{PROG}: interrupted; the run in {a.out} is checkpointed, continue it with:\n  "
@@ -338,6 +355,7 @@ def run_command(parser: argparse.ArgumentParser, argv: list[str] | None = None) 
         return 130
     finally:
         signal.signal(signal.SIGTERM, old)
+        sys.unraisablehook = old_hook
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -386,3 +386,25 @@ def test_ctrl_c_during_tune_says_how_to_resume(tmp_path):
     assert "--resume" in err and str(out) in err
     # Ctrl-C loses no work: the folder holds a checkpoint to resume from
     assert any(out.rglob("ckpt_*.json")), sorted(str(p) for p in out.rglob("*"))
+
+
+def test_an_interrupt_lost_in_a_callback_is_delivered_again():
+    """A Ctrl-C whose KeyboardInterrupt Python could not raise (it landed in JAX's garbage
+    collection callback: CI printed that traceback on 2026-12-24) reaches the main thread
+    again and prints nothing; another unraisable exception still goes to the old hook."""
+    import sys
+    import types
+
+    from mjx_rider import cli
+
+    seen = []
+    hook = cli._unraisable_interrupt(seen.append)
+    other = types.SimpleNamespace(exc_value=ValueError("x"))
+    hook(other)
+    assert seen == [other]
+    with pytest.raises(KeyboardInterrupt):
+        hook(types.SimpleNamespace(exc_value=KeyboardInterrupt()))
+        for _ in range(10_000_000):  # the interrupt arrives at the next bytecode check
+            pass
+    assert seen == [other]
+    assert sys.unraisablehook is not hook  # only a command's run installs it

@@ -229,3 +229,35 @@ def test_passive_set_keeps_the_given_plant():
     with pytest.raises(AssertionError):  # the default's chin would fail it
         np.testing.assert_allclose(np.asarray(got.chin_gap),
                                    np.asarray(rp.passive_params().chin_gap))
+
+
+def test_rest_row_reports_the_held_activation():
+    """The rest row (information) on a synthetic run: each group's mean over the last 0.5 s
+    of the lead-in, the largest as the value; a run without a lead-in gives no row."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from mjx_rider import scenarios as sc
+    from mjx_rider.model import GROUPS
+    from mjx_rider.rollout import Outputs
+    from mjx_rider.validation import cases
+    from mjx_rider.validation.dynamics import Run
+
+    dt = 0.01
+    t = np.arange(-1.0, 2.0, dt)
+    scen = replace(sc.braking(0.001, 0.2), t=t, phases=((0.0, 2.0, "braking"),))
+    n = len(t)
+    act = np.zeros((n, len(GROUPS)))
+    act[:, 0] = np.where(t < -0.5, 0.9, 0.3)  # settles to 0.3 over the rated window
+    act[:, 1] = 0.1
+    act[t >= 0, 0] = 1.0  # the event: not rated
+    z = np.zeros
+    out = Outputs(t=t - t[0], head=z((n, 3)), t1=z((n, 2)), neck_angles=z((n, 6)),
+                  activation=act, activation_side=z((n, 2)), forces=z((n, 0)), qpos=z((n, 0)),
+                  muscle_activation=z((n, 0)), vehicle_error=z(n))
+    (row,) = cases.rest_rows([Run(scen, out, 0, -1)], "default")
+    assert row.passed is None and row.value == pytest.approx(0.3, abs=0.02)
+    assert "flexor 0.30" in row.quantity and "extensor 0.100" in row.quantity
+    no_lead = replace(scen, t=t[t >= 0])
+    assert cases.rest_rows([Run(no_lead, out, 0, -1)], "default") == []

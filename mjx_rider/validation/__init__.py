@@ -181,6 +181,7 @@ def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> l
             rows += cases.paper_rows(d.paper[label], label)
             if label != "passive":
                 rows += cases.smoothness_rows(d.paper[label], label)
+                rows += cases.rest_rows(d.paper[label], label)
     rows += cases.convergence_rows(d.convergence)
     rows += cases.stability_rows(d.stab)
     details["step_convergence"] = d.convergence

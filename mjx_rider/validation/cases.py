@@ -10,6 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider import metrics
+from mjx_rider.model import GROUPS
 from mjx_rider.validation import dynamics
 from mjx_rider.validation import targets as T
 from mjx_rider.validation.dynamics import window_mean, window_summary
@@ -221,6 +222,26 @@ def smoothness_rows(runs: list, label: str) -> list[Row]:
                            f"about the window's straight line), rest and steady phases; worst: "
                            f"{where}", label, v, T.RIPPLE_MAX))
     return rows
+
+
+def rest_rows(runs: list, label: str, steady: float = 0.5) -> list[Row]:
+    """Information, no target: the group activations an active rider holds at rest, means over
+    the last ``steady`` s of the first run's lead-in (the paper's scenarios all start from the
+    same standstill). Issue 10 rates the swing at rest (:func:`smoothness_rows`), not the
+    level; ``experiments/rest_activation.py`` shows why the level matters (the fitted tone and
+    the PIDs' anti-windup hold the neck co-contracted)."""
+    run = next((r for r in runs if float(r.scenario.t[0]) < 0), None)
+    if run is None:
+        return []
+    t0 = float(run.scenario.t[0])
+    out, w, _ = dynamics.window(run, max(t0, -steady), -1e-9)
+    held = [float(metrics.wmean(out.activation[:, i], w)) for i in range(len(GROUPS))]
+    text = ", ".join(f"{g} {v:.3f}" for g, v in zip(GROUPS, held))
+    worst = int(np.argmax(held))
+    return [Row(f"at rest ({run.scenario.name} lead-in)", "activation held over the last "
+                f"{steady:g} s before the event, group means ({text}); largest", label,
+                held[worst], "no target (the swing is rated: smoothness rows)", "info", None,
+                "experiments/rest_activation.py (the level at rest)")]
 
 
 def convergence_rows(res: dict) -> list[Row]:
