@@ -84,9 +84,10 @@ native MuJoCo (``tests/test_kinematics.py``):
    ``ten_J`` through transposes: on an H100 at 65,536 worlds that tendon stage was 35 % of a
    step (``benchmarks/results/gpu_2026-12-24c.md``). ``plan(compact_jacobian=False)`` keeps it.
    On an H100 at 65,536 worlds the step ran 13 % faster than with the whole ``ten_J`` in the
-   same process (20.0 against 17.7 M world-steps/s), and on the 2-core CPU 3.5-4.6x faster than
-   that and 2.0-3.1x faster than change 6's route at 1-64 worlds, a 4-world gradient 1.4x
-   (``benchmarks/results/gpu_2026-12-24d.md``). It is the default on every backend.
+   same process (20.0-20.3 against 17.7-17.9 M world-steps/s on two hosts), and on the 2-core
+   CPU 4.0-5.1x faster than that and 2.0-3.1x faster than change 6's route at 1-64 worlds, a
+   4-world gradient 1.4x (``benchmarks/results/gpu_2026-12-24d.md``). It is the default on
+   every backend.
 
 :func:`plan` reads the static structure these need from the host ``MjModel``; hinge and slide
 joints only and no mocap bodies (what the rider has): anything else is refused.
