@@ -59,6 +59,7 @@ __all__ = [
     "default_params",
     "from_dict",
     "load",
+    "passive_of",
     "passive_params",
     "save",
     "to_dict",
@@ -204,9 +205,21 @@ def default_params(**overrides) -> RiderParams:
     return p
 
 
+def _passive_off() -> dict:
+    """The fields a passive rider sets: no feedback and no muscle tone (activation 0)."""
+    return dict(feedback=0.0, cocontraction=np.zeros(len(GROUPS)))
+
+
 def passive_params(**overrides) -> RiderParams:
     """The paper's passive HNC: no feedback and no muscle tone (activation 0)."""
-    return default_params(feedback=0.0, cocontraction=np.zeros(len(GROUPS)), **overrides)
+    return default_params(**_passive_off(), **overrides)
+
+
+def passive_of(p: RiderParams) -> RiderParams:
+    """``p`` made passive as :func:`passive_params` makes the defaults: its feedback and
+    co-contraction off, every plant field (passive scales, strength, chin-chest contact,
+    helmet, force-velocity constants) its own."""
+    return p._replace(**{k: _as_leaf(p, k, v) for k, v in _passive_off().items()})
 
 
 def _is_group(x) -> bool:

@@ -88,17 +88,11 @@ def _f64(p):
 
 
 def _parameter_sets(params: rp.RiderParams) -> dict:
-    """``default``: ``params``; ``passive``: no controller, no activation, the same plant.
-    The passive set is ``params`` with what ``rp.passive_params`` turns off (feedback and
-    co-contraction), so every plant field (passive scales, strength, chin-chest contact, helmet,
-    force-velocity constants) is ``params``' own. Until 2026-12-24 it was ``passive_params()``
-    with only the passive scales and strength copied: a ``--params`` file's passive rows then
-    ran with the code's default chin contact."""
-    import numpy as np
-
-    passive = params._replace(feedback=np.float64(0.0),
-                              cocontraction=np.zeros(np.shape(params.cocontraction)))
-    return {"default": params, "passive": _f64(passive)}
+    """``default``: ``params``; ``passive``: no controller, no activation, the same plant
+    (``rp.passive_of``: every plant field is ``params``' own). Until 2026-12-24 it was
+    ``passive_params()`` with only the passive scales and strength copied: a ``--params``
+    file's passive rows then ran with the code's default chin contact."""
+    return {"default": params, "passive": _f64(rp.passive_of(params))}
 
 
 def _timer(timings: dict, log):
