@@ -119,9 +119,11 @@ class Simulation(NamedTuple):
 
 
 def _todo(params, passive: bool, compare_passive: bool) -> list:
-    todo = [("passive", rp.passive_params())] if passive else [("active", params)]
+    """The runs: ``params`` (active) and, beside it, its passive set (``rp.passive_of``: the
+    same plant, no feedback and no tone), or the passive set alone."""
+    todo = [("passive", rp.passive_of(params))] if passive else [("active", params)]
     if compare_passive and not passive:
-        todo.append(("passive", rp.passive_params()))
+        todo.append(("passive", rp.passive_of(params)))
     return todo
 
 

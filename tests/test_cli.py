@@ -46,6 +46,38 @@ def test_simulate_standstill_writes_summary_csv_npz_png(tmp_path, capsys):
     assert png[:8] == b"\x89PNG\r\n\x1a\n" and len(png) > 1000
 
 
+def test_simulate_passive_run_keeps_the_params_files_plant(tmp_path, capsys):
+    """`simulate --params X`: the passive run beside the active one is X's own plant with the
+    reflex and tone off (``rp.passive_of``; until 2026-12-24 it was ``passive_params()``,
+    the code's default plant): its file matches a direct rollout of ``passive_params`` with
+    X's plant fields, and not the default passive neck."""
+    from mjx_rider import params as rp
+    from mjx_rider import scenarios as sc
+    from mjx_rider import simulate
+    from mjx_rider.model import load
+
+    plant = dict(passive_stiffness=np.array([0.6, 0.6, 0.6, 0.6]), passive_damping=0.7)
+    f = tmp_path / "x.json"
+    rp.save(f, rp.default_params(**plant))
+    out = tmp_path / "sim"
+    args = ["simulate", "--scenario", "standstill", "--duration", "0.3", "--params", str(f)]
+    assert cli.main([*args, "--out", str(out)]) == 0
+    capsys.readouterr()
+    with np.load(out / "passive.npz") as z:
+        got = z["head_pitch_deg"]
+    model = load()
+    scen = sc.get("standstill", model.dt).truncated(0.3)
+
+    def pitch(p):
+        sim = simulate.simulate(model, scen, p, compare_passive=False)
+        return sim.tables["active"]["head_pitch_deg"].values
+
+    want = pitch(rp.passive_params(**plant))
+    np.testing.assert_allclose(got, want, rtol=1e-6, atol=1e-6)
+    # the default passive neck differs by ~0.01 deg here: 10^4 x the tolerance of the match
+    assert np.max(np.abs(want - pitch(rp.passive_params()))) > 1e-3
+
+
 def test_unknown_scenario(tmp_path, capsys):
     rc = cli.main(["simulate", "--scenario", "wheelie", "--out", str(tmp_path)])
     assert rc == 2
