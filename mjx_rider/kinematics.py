@@ -665,7 +665,7 @@ def kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
         return d
 
 
-def _dot3(a, b):  # (..., 3) x (nv, 3) -> (..., nv), as three fused products
+def _dot3(a, b):  # (..., 3) x (n, 3) -> (..., n), as three fused products
     return sum(a[..., k, None] * b[:, k] for k in range(3))
 
 
@@ -721,12 +721,8 @@ def moving_moments(d: mjx.Data, pl: Plan, seg: np.ndarray) -> jax.Array:
     w = jnp.cross(p - d.subtree_com[pl.seg_root[seg]], vec[:, None])  # (n, 2, 3)
     ang, lin = d.cdof[ix, :3], d.cdof[ix, 3:]  # (k, 3) each
     m0, m1 = (jnp.asarray(pl.seg_mask[seg][:, e][:, ix].T, p.dtype) for e in (0, 1))  # (k, n)
-
-    def dot(a, b):  # (k, 3) x (n, 3) -> (k, n), element-wise
-        return sum(a[:, c, None] * b[None, :, c] for c in range(3))
-
-    lv = dot(lin, vec)
-    return m1 * (lv + dot(ang, w[:, 1])) - m0 * (lv + dot(ang, w[:, 0]))
+    lv = _dot3(lin, vec)  # (k, n)
+    return m1 * (lv + _dot3(ang, w[:, 1])) - m0 * (lv + _dot3(ang, w[:, 0]))
 
 
 def compact_jacobian_t(d: mjx.Data, pl: Plan) -> jax.Array:
