@@ -13,17 +13,24 @@ from mjx_rider import params as rp
 DT = 0.001
 
 
-def _run(p, pitch, delay_steps=0):
-    """Flexor and extensor outputs for a head-pitch sequence (rad), roll = yaw = 0."""
+def _scan(p, pitch, delay_steps=0, start=(0.0, 0.0)):
+    """(channel outputs, flexor and extensor integrators) after each step of a head-pitch
+    sequence (rad), roll = yaw = 0, from the integrator values ``start``."""
     angles = jnp.stack([jnp.asarray(pitch), jnp.zeros(len(pitch)), jnp.zeros(len(pitch))], 1)
     st = control.controller_init(delay_steps, angles[0])
+    st = st._replace(integ=st.integ.at[:2].set(jnp.asarray(start, st.integ.dtype)))
 
     def step(st, a):
         st, out = control.controller_update(p, st, a, DT)
-        return st, out
+        return st, (out, st.integ[:2])
 
-    _, outs = jax.lax.scan(step, st, angles)
-    return np.asarray(outs)
+    _, (outs, integ) = jax.lax.scan(step, st, angles)
+    return np.asarray(outs), np.asarray(integ)
+
+
+def _run(p, pitch, delay_steps=0):
+    """Flexor and extensor outputs for a head-pitch sequence (rad), roll = yaw = 0."""
+    return _scan(p, pitch, delay_steps)[0]
 
 
 def _d_only(kd, tau_d, delay=0.0):
@@ -73,21 +80,6 @@ def test_filter_removes_the_sub_step_delay_artefact():
     assert filt < raw / 10
 
 
-def _integrators(p, pitch, start=(0.0, 0.0)):
-    """The flexor and extensor integrators after each step of a head-pitch sequence (rad),
-    from the integrator values ``start``."""
-    angles = jnp.stack([jnp.asarray(pitch), jnp.zeros(len(pitch)), jnp.zeros(len(pitch))], 1)
-
-    def step(st, a):
-        st, _ = control.controller_update(p, st, a, DT)
-        return st, st.integ[:2]
-
-    st = control.controller_init(0, angles[0])
-    st = st._replace(integ=st.integ.at[:2].set(jnp.asarray(start, st.integ.dtype)))
-    _, integ = jax.lax.scan(step, st, angles)
-    return np.asarray(integ)
-
-
 @pytest.mark.parametrize("antiwindup", [0.0, 10.0])
 def test_antagonist_integrators_keep_their_weighted_sum_until_one_output_clips(antiwindup):
     """The flexor PID integrates -pitch and the extensor PID +pitch, so while neither output
@@ -105,11 +97,11 @@ def test_antagonist_integrators_keep_their_weighted_sum_until_one_output_clips(a
         return ke.ki * integ[:, 0] + kf.ki * integ[:, 1]
 
     small = 0.002 * np.sin(2 * np.pi * 2.0 * t)  # both outputs inside (0, 1) throughout
-    integ = _integrators(p, small, start=(0.3, 0.3))
+    integ = _scan(p, small, start=(0.3, 0.3))[1]
     assert integ.min() > 0.25 and integ.max() < 0.35
     np.testing.assert_allclose(weighted(integ), ke.ki * 0.3 + kf.ki * 0.3, rtol=1e-9)
     big = 0.2 * np.sin(2 * np.pi * 2.0 * t)  # each output clipped at 0 half the time
-    s = weighted(_integrators(p, big))
+    s = weighted(_scan(p, big)[1])
     if antiwindup:
         assert s[-1] > s[0] + 1.0  # the ratchet: co-contraction up
         assert np.all(np.diff(s) >= -1e-9)  # and never down

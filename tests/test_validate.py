@@ -21,6 +21,20 @@ def result(tmp_path_factory):
     return out
 
 
+def _outputs(t, head=None, activation=None, activation_side=None):
+    """A synthetic run's Outputs over scenario times ``t``: the given series, zeros elsewhere."""
+    from mjx_rider.model import GROUPS
+    from mjx_rider.rollout import Outputs
+
+    n, z = len(t), np.zeros
+    return Outputs(t=t - t[0], head=z((n, 3)) if head is None else head, t1=z((n, 2)),
+                   neck_angles=z((n, 6)),
+                   activation=z((n, len(GROUPS))) if activation is None else activation,
+                   activation_side=z((n, 2)) if activation_side is None else activation_side,
+                   forces=z((n, 0)), qpos=z((n, 0)), muscle_activation=z((n, 0)),
+                   vehicle_error=z(n))
+
+
 def test_writes_table_json_and_figures(result):
     names = {p.name for p in result.iterdir()}
     assert {"validation.md", "validation.json", "strength.png", "passive_rom.png",
@@ -74,7 +88,6 @@ def test_ripple_reads_rest_and_each_phase_end():
 
     from mjx_rider import scenarios as sc
     from mjx_rider.model import GROUPS
-    from mjx_rider.rollout import Outputs
     from mjx_rider.validation import cases
     from mjx_rider.validation.dynamics import Run
 
@@ -90,10 +103,7 @@ def test_ripple_reads_rest_and_each_phase_end():
     act[(t >= 0.2) & (t < 1.0), 0] += swing(0.5)[(t >= 0.2) & (t < 1.0)]  # not steady: ignored
     sel = (t >= 3.5) & (t < 4.0)
     side[sel, 0] += swing(0.08)[sel]
-    z = np.zeros
-    out = Outputs(t=t - t[0], head=z((n, 3)), t1=z((n, 2)), neck_angles=z((n, 6)),
-                  activation=act, activation_side=side, forces=z((n, 0)), qpos=z((n, 0)),
-                  muscle_activation=z((n, 0)), vehicle_error=z(n))
+    out = _outputs(t, activation=act, activation_side=side)
     v, where = cases.ripple(Run(scen, out, 0, -1))
     assert v == pytest.approx(0.08, rel=0.03) and where == "at rest, roll_left"
     still = side.copy()
@@ -124,8 +134,6 @@ def test_nbdl_metrics_compare_changes_from_onset():
     import numpy as np
 
     from mjx_rider import scenarios as sc
-    from mjx_rider.model import GROUPS
-    from mjx_rider.rollout import Outputs
     from mjx_rider.validation.dynamics import NBDLRun, Run, nbdl_metrics
 
     dt = 0.001
@@ -135,11 +143,7 @@ def test_nbdl_metrics_compare_changes_from_onset():
     pitch = np.full(len(t), 12.0)
     pitch[t >= -1e-9] += meas
     n = len(t)
-    z = np.zeros
-    out = Outputs(t=t - t[0], head=np.stack([pitch, z(n), z(n)], 1), t1=z((n, 2)),
-                  neck_angles=z((n, 6)), activation=z((n, len(GROUPS))),
-                  activation_side=z((n, 2)), forces=z((n, 0)), qpos=z((n, 0)),
-                  muscle_activation=z((n, 0)), vehicle_error=z(n))
+    out = _outputs(t, head=np.stack([pitch, np.zeros(n), np.zeros(n)], 1))
     scen = replace(sc.braking(dt, 0.2), t=t, phases=())
     r = nbdl_metrics(Run(scen, out, 0, -1), NBDLRun("x", "8g", Path("x.csv"), tm, meas))
     assert r["onset_pitch_deg"] == pytest.approx(12.0)
@@ -240,7 +244,6 @@ def test_rest_row_reports_the_held_activation():
 
     from mjx_rider import scenarios as sc
     from mjx_rider.model import GROUPS
-    from mjx_rider.rollout import Outputs
     from mjx_rider.validation import cases
     from mjx_rider.validation.dynamics import Run
 
@@ -252,10 +255,7 @@ def test_rest_row_reports_the_held_activation():
     act[:, 0] = np.where(t < -0.5, 0.9, 0.3)  # settles to 0.3 over the rated window
     act[:, 1] = 0.1
     act[t >= 0, 0] = 1.0  # the event: not rated
-    z = np.zeros
-    out = Outputs(t=t - t[0], head=z((n, 3)), t1=z((n, 2)), neck_angles=z((n, 6)),
-                  activation=act, activation_side=z((n, 2)), forces=z((n, 0)), qpos=z((n, 0)),
-                  muscle_activation=z((n, 0)), vehicle_error=z(n))
+    out = _outputs(t, activation=act)
     (row,) = cases.rest_rows([Run(scen, out, 0, -1)], "default")
     assert row.passed is None and row.value == pytest.approx(0.3, abs=0.02)
     assert "flexor 0.30" in row.quantity and "extensor 0.100" in row.quantity
