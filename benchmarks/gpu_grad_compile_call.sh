@@ -25,6 +25,8 @@
 #              candidate qaccbarrier) in one process, empty cache
 #   n_sweep    forward against batch (SWEEP, default 1,4096,16384,32768,98304,131072) and
 #              gradients at 64 and 1024 sets, one process, empty cache, plots (kept)
+#   p_forward  forward against batch only (FWD_SWEEP, default 65536,131072,262144), one process,
+#              empty cache: the forward mark's best batch on the card at hand
 #   l_profile  the step's kernels by stage at 65,536 worlds (gpu_kernel_profile.py)
 #   o_base     the gradient 1024 row alone, empty cache, XLA's default flags: the baseline of o_flags
 #   o_flags    the same row (another empty cache each) under each setting in OFLAGS (default: XLA's
@@ -99,6 +101,9 @@ for s in "${steps[@]}"; do
     n_sweep) rm -rf /tmp/jc_grad_n
       bench n_sweep /tmp/jc_grad_n "${SWEEP:-1,4096,16384,32768,98304,131072}" -- \
         --grad-batches 64,1024 --paper 0 ;;
+    p_forward) rm -rf /tmp/jc_grad_p
+      bench p_forward /tmp/jc_grad_p "${FWD_SWEEP:-65536,131072,262144}" -- --grad-batches "" \
+        --paper 0 ;;
     l_profile) rm -rf /tmp/jc_grad_l
       echo "== l_profile: kernels at 65,536 worlds (limit $(( $(left) - 10 )) s)"
       XLA_FLAGS="${XLA_FLAGS:-} --xla_gpu_enable_command_buffer=" MJX_RIDER_JAX_CACHE=/tmp/jc_grad_l \
