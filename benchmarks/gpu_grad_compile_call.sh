@@ -60,6 +60,7 @@ bench() {  # name cache_dir batches [env...] [-- bench_throughput arguments]
   while [ $# -gt 0 ] && [ "$1" != "--" ]; do envs+=("$1"); shift; done
   [ $# -gt 0 ] && { shift; args=("$@"); }
   local lim=$(( $(left) - 10 ))
+  if [ "$lim" -lt 30 ]; then echo "== $name: skipped, $lim s of the budget left"; return; fi
   echo "== $name: forward [$batches] ${args[*]}, cache $cache, env [${envs[*]}] (limit $lim s)"
   local s0=$SECONDS
   env "${envs[@]}" MJX_RIDER_JAX_CACHE="$cache" PYTHONPATH="$root:${PYTHONPATH:-}" \
