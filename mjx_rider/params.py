@@ -132,9 +132,9 @@ def _defaults() -> RiderParams:
     # The paper's controller tuned on the neck fitted to the NBDL calibration runs (issue 10;
     # provenance in default_params' docstring), values rounded to 4 significant digits.
     return RiderParams(
-        flexor=_pid(48.98, 96.37, 0.9985),
-        extensor=_pid(48.59, 90.06, 1.677),
-        roll=_pid(10.07, 98.70, 0.8186),
+        flexor=_pid(37.79, 79.90, 0.5209),
+        extensor=_pid(49.95, 94.96, 1.520),
+        roll=_pid(8.495, 99.91, 0.7100),
         yaw=_pid(2.0, 2.0, 0.1),
         yaw_on=jnp.asarray(0.0, float),
         feedback=jnp.asarray(1.0, float),
@@ -182,8 +182,14 @@ def default_params(**overrides) -> RiderParams:
        48.6 mm and stiffness 2.97e6 N/m^1.5;
     2. the paper's three PIDs (no delay, the paper's groups only: ``recruit`` 0) tuned on that
        neck by ``mjx-rider tune --method cmaes --zn-relative --start-from-zn`` (24 x 25, the
-       2-core CPU, 843 s) on the sled, circle and 0.4 g braking sled, against Ziegler-Nichols,
-       with a 5 ms derivative filter (``tau_d``) (``gpu_2026-12-24_rest/tune_paper/``).
+       2-core CPU, ~14 min) on the sled, circle, 0.4 g braking sled and the same braking held
+       for 4 s (``braking_0.4g_4s``), against Ziegler-Nichols, with a 5 ms derivative filter
+       (``tau_d``) (``experiments/results/nbdl_fit/cpu_tune_paper_24x25_brake4s/``). The 4 s
+       braking is beyond the paper: the tune before it (the same without it,
+       ``gpu_2026-12-24_rest/tune_paper/``: flexor 48.98 / 96.37 / 0.9985, extensor 48.59 /
+       90.06 / 1.677, roll 10.07 / 98.70 / 0.8186) held a roll limit cycle in a steady 0.4 g
+       braking that builds up after the 1.5 s test has ended (rollers 0.09 peak to peak;
+       ``experiments/braking_limit_cycle.py``).
 
     The fit ran with the shared integrator's first form, whose back-calculation could push
     ``s`` past 0 (``mjx_rider.control``). With the fit's own reflex no pitch group's activation

@@ -14,6 +14,10 @@ Paper scenarios (SCIENCE.md, figures 5-12):
   the lead-in runs straight at the circle's speed, so the lateral load steps on at t = 0.
 * ``braking_0.2g`` / ``braking_0.4g``: inverted braking sled, steady deceleration from a speed
   that ends at rest after ``duration`` (volunteer trials, N=8, aware/unaware).
+* ``braking_0.2g_4s`` / ``braking_0.4g_4s``: beyond the paper, the same decelerations held for
+  4 s (to rest from ~28 / ~56 km/h): steady phases long enough to show a controller's limit
+  cycle that the 1.5 s tests cut off (issue 10's smoothness rows; ``mjx-rider validate`` runs
+  them beside the paper's four).
 
 Impact pulses: ``pulse_frontal_<g>g`` / ``pulse_lateral_<g>g`` (``mjx_rider.pulses``).
 
@@ -296,8 +300,9 @@ def braking(
     ax = -a * np.minimum(up, down)
     v0 = a * duration  # ends (nearly) at rest; the ramps make the profile trapezoidal
     v0 -= a * ramp  # each half ramp loses a*ramp/2 of speed change
+    name = f"braking_{decel_g:g}g" + ("" if duration == 1.5 else f"_{duration:g}s")
     s = from_longitudinal(
-        f"braking_{decel_g:g}g",
+        name,
         t,
         ax,
         v0,
@@ -336,6 +341,8 @@ REGISTRY: dict[str, Callable[[float], Scenario]] = {
     "circle": circle,
     "braking_0.2g": lambda dt: braking(dt, 0.2),
     "braking_0.4g": lambda dt: braking(dt, 0.4),
+    "braking_0.2g_4s": lambda dt: braking(dt, 0.2, duration=4.0),
+    "braking_0.4g_4s": lambda dt: braking(dt, 0.4, duration=4.0),
     "standstill": standstill,
 }
 

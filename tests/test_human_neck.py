@@ -84,6 +84,22 @@ def test_one_g(model):
     assert sc.braking(model.dt, 0.4).veh_acc[:, 0].min() == pytest.approx(-0.4 * G0, rel=1e-12)
 
 
+def test_long_braking_holds_its_plateau_and_ends_at_rest(model):
+    """``braking_0.4g_4s`` (the smoothness rows' steady phase, beyond the paper): 0.4 g from
+    the end of the 50 ms on-ramp to the start of the off-ramp 4 s after onset, and the vehicle
+    at rest after it (v0 = a (duration - ramp), the trapezoid's area), under its own name."""
+    s, short = sc.get("braking_0.4g_4s", model.dt), sc.get("braking_0.4g", model.dt)
+    assert (s.name, short.name) == ("braking_0.4g_4s", "braking_0.4g")
+    a, t = s.veh_acc[:, 0], s.t
+    on = t[np.isclose(a, -0.4 * G0, rtol=1e-9)]
+    assert on[0] == pytest.approx(0.05, abs=1.5 * model.dt)
+    assert on[-1] == pytest.approx(3.95, abs=1.5 * model.dt)
+    v0 = 0.4 * G0 * (4.0 - 0.05)
+    assert s.veh_vel[np.searchsorted(t, -0.5), 0] == pytest.approx(v0, rel=1e-9)
+    assert abs(s.veh_vel[-1, 0]) < 1e-3 * v0
+    assert s.phases[0][:2] == pytest.approx((0.0, 3.95))
+
+
 # --- impact pulses --------------------------------------------------------------------------
 
 

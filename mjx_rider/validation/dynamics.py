@@ -21,7 +21,10 @@ from mjx_rider.model import RiderModel
 
 IMPACT_RECORD = 1  # steps: every ms (the NBDL peaks are 12-23 ms apart between severities)
 PAPER_RECORD = 10  # steps: every 10 ms (the paper's scenarios last 3-9 s)
-PAPER_SCENARIOS = ("sled", "circle", "braking_0.2g", "braking_0.4g")
+# the paper's four, then its two brakings held for 4 s (beyond the paper: their smoothness rows
+# see a limit cycle that builds up after the 1.5 s tests have ended)
+PAPER_SCENARIOS = ("sled", "circle", "braking_0.2g", "braking_0.4g", "braking_0.2g_4s",
+                   "braking_0.4g_4s")
 
 
 class Run(NamedTuple):
