@@ -132,9 +132,9 @@ def _defaults() -> RiderParams:
     # The paper's controller tuned on the neck fitted to the NBDL calibration runs (issue 10;
     # provenance in default_params' docstring), values rounded to 4 significant digits.
     return RiderParams(
-        flexor=_pid(37.79, 79.90, 0.5209),
-        extensor=_pid(49.95, 94.96, 1.520),
-        roll=_pid(8.495, 99.91, 0.7100),
+        flexor=_pid(49.17, 52.32, 0.2999),
+        extensor=_pid(23.21, 94.86, 2.758),
+        roll=_pid(5.582, 46.51, 0.6105),
         yaw=_pid(2.0, 2.0, 0.1),
         yaw_on=jnp.asarray(0.0, float),
         feedback=jnp.asarray(1.0, float),
@@ -182,10 +182,11 @@ def default_params(**overrides) -> RiderParams:
        48.6 mm and stiffness 2.97e6 N/m^1.5;
     2. the paper's three PIDs (no delay, the paper's groups only: ``recruit`` 0) tuned on that
        neck by ``mjx-rider tune --method cmaes --zn-relative --start-from-zn`` (24 x 25, the
-       2-core CPU, ~14 min) on the sled, circle, 0.4 g braking sled and the same braking held
-       for 4 s (``braking_0.4g_4s``), against Ziegler-Nichols, with a 5 ms derivative filter
-       (``tau_d``) (``experiments/results/nbdl_fit/cpu_tune_paper_24x25_brake4s/``). The 4 s
-       braking is beyond the paper: the tune before it (the same without it,
+       2-core CPU, ~30 min on a shared CPU) on the sled, circle, 0.4 g braking sled and the
+       0.2 g and 0.4 g brakings held for 4 s (``braking_0.2g_4s``, ``braking_0.4g_4s``),
+       against Ziegler-Nichols, with a 5 ms derivative filter (``tau_d``)
+       (``experiments/results/nbdl_fit/cpu_tune_paper_24x25_brake4s_both/``). The 4 s brakings
+       are beyond the paper: the tune before them (the same without them,
        ``gpu_2026-12-24_rest/tune_paper/``: flexor 48.98 / 96.37 / 0.9985, extensor 48.59 /
        90.06 / 1.677, roll 10.07 / 98.70 / 0.8186) held a roll limit cycle in a steady 0.4 g
        braking that builds up after the 1.5 s test has ended (rollers 0.09 peak to peak;
