@@ -53,6 +53,11 @@ left() { echo $((budget - (SECONDS - t0))); }
 read -r -a steps <<< "${STEPS:-a_cold b_cached c_autotune}"
 mkdir -p "$out"
 nvidia-smi --query-gpu=name,memory.total,driver_version --format=csv,noheader | tee "$out/gpu.txt"
+enough() {  # name: false (and says so) when less than 30 s of the budget is left for it
+  local lim=$(( $(left) - 10 ))
+  [ "$lim" -ge 30 ] && return 0
+  echo "== $1: skipped, $lim s of the budget left"; return 1
+}
 bench() {  # name cache_dir batches [env...] [-- bench_throughput arguments]
   local name=$1 cache=$2 batches=$3
   shift 3
@@ -60,7 +65,7 @@ bench() {  # name cache_dir batches [env...] [-- bench_throughput arguments]
   while [ $# -gt 0 ] && [ "$1" != "--" ]; do envs+=("$1"); shift; done
   [ $# -gt 0 ] && { shift; args=("$@"); }
   local lim=$(( $(left) - 10 ))
-  if [ "$lim" -lt 30 ]; then echo "== $name: skipped, $lim s of the budget left"; return; fi
+  enough "$name" || return 0
   echo "== $name: forward [$batches] ${args[*]}, cache $cache, env [${envs[*]}] (limit $lim s)"
   local s0=$SECONDS
   env "${envs[@]}" MJX_RIDER_JAX_CACHE="$cache" PYTHONPATH="$root:${PYTHONPATH:-}" \
@@ -69,6 +74,7 @@ bench() {  # name cache_dir batches [env...] [-- bench_throughput arguments]
   echo "== $name: process wall $((SECONDS - s0)) s"
 }
 for s in "${steps[@]}"; do
+  enough "$s" || continue  # every step's timeout gets a positive limit (l_profile, i_one too)
   case $s in
     a_cold) rm -rf /tmp/jc_grad_a; bench a_cold /tmp/jc_grad_a 65536 ;;
     b_cached) bench b_cached /tmp/jc_grad_a "" ;;

@@ -56,7 +56,7 @@ def table(sets: dict[str, rp.RiderParams], model, decel_g: float = 0.4) -> list[
     batch = make_batch(model, scens, rollout.Settings(record_every=5))
     res = batch.run(stack_params(list(sets.values())), progress=False)
     out, rows = res.values, []
-    n_circle = scens[1].steps // 5
+    n_circle = batch.infos[1].n_rec  # the circle's own samples (the batch pads to the longest)
     for i, name in enumerate(sets):
         t = np.asarray(out.t[i, 0]) - scens[0].lead_in
         w = (t >= WINDOW[0]) & (t < WINDOW[1])

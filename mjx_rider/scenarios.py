@@ -285,11 +285,14 @@ def circle(
     )
 
 
+BRAKING_DURATION = 1.5  # s, the paper's braking tests; other durations name themselves
+
+
 def braking(
     dt: float,
     decel_g: float,
     lead_in: float = 1.0,
-    duration: float = 1.5,
+    duration: float = BRAKING_DURATION,
     ramp: float = 0.05,
     tail: float = 1.0,
 ) -> Scenario:
@@ -300,7 +303,7 @@ def braking(
     ax = -a * np.minimum(up, down)
     v0 = a * duration  # ends (nearly) at rest; the ramps make the profile trapezoidal
     v0 -= a * ramp  # each half ramp loses a*ramp/2 of speed change
-    name = f"braking_{decel_g:g}g" + ("" if duration == 1.5 else f"_{duration:g}s")
+    name = f"braking_{decel_g:g}g" + ("" if duration == BRAKING_DURATION else f"_{duration:g}s")
     s = from_longitudinal(
         name,
         t,
