@@ -343,13 +343,17 @@ def forward(model, scen, n: int, devs) -> dict:
             "peak_mem_gb": _peak_gb(device), "status_ok": int((res.status == 0).sum())}
 
 
-def gradient(model, scen, n: int, devs) -> dict:
+def gradient(model, scen, n: int, devs, checkpoint: bool = True, mode: str = "reverse") -> dict:
     from mjx_rider.batch import BatchOptions
     from tuning.evaluate import make_evaluator
     from tuning.objectives import Objective, make_reference
     from tuning.spec import pid_spec
 
-    settings = rollout.Settings(record_every=10, checkpoint=True)
+    # checkpoint: each 10-step record block recomputed in the reverse pass (the default of
+    # every fit); False keeps every step's residuals instead (one copy of the step less to
+    # compile and run, ~residuals x steps x worlds of device memory)
+    # mode forward: jax.jacfwd (no reverse pass; the checkpoint is then moot)
+    settings = rollout.Settings(record_every=10, checkpoint=checkpoint and mode == "reverse")
     batch = make_batch(model, [scen], settings)
     ((out, _, _),) = batch.simulate(rp.default_params())
     start = int(np.sum(np.asarray(out.t) + scen.t[0] < 0))
@@ -361,7 +365,7 @@ def gradient(model, scen, n: int, devs) -> dict:
     zs = jnp.asarray(np.asarray(spec.init_z())[None] + 0.1 * np.random.default_rng(n).normal(
         size=(n, spec.dim)))
     with jax.default_device(device):
-        f = ev.value_and_grad_batch(spec)
+        f = ev.value_and_grad_batch(spec, autodiff=mode)
         t0 = time.perf_counter()
         jax.block_until_ready(f(zs))
         first = time.perf_counter() - t0
@@ -369,7 +373,10 @@ def gradient(model, scen, n: int, devs) -> dict:
         values, _, _ = jax.block_until_ready(f(zs))
         run_s = time.perf_counter() - t0
     how = next(iter(f.programs.values()))[1]  # the reverse pass: loaded / exported / jit
-    return {"kind": _label(f"gradient ({how})", devs), "batch": n, "worlds": n,
+    kind = f"gradient ({how})" if checkpoint else f"gradient ({how}, no checkpoint)"
+    if mode != "reverse":
+        kind = f"gradient ({how}, {mode} mode: jax.jacfwd, {spec.dim} tangents)"
+    return {"kind": _label(kind, devs), "batch": n, "worlds": n,
             "steps": batch.steps, "dt": model.dt,
             "compile_s": round(first - run_s, 2), "first_s": None, "run_s": round(run_s, 3),
             "rate": n / run_s,
@@ -465,6 +472,12 @@ def main(argv=None) -> int:
                     help="run every row with this --variants state of the step (a before row "
                          "of a change in its own process: e.g. cholgrad, the solve's derivative "
                          "before its closed form)")
+    ap.add_argument("--grad-checkpoint", default="block", choices=("block", "none"),
+                    help="the gradient rows' reverse pass: recompute each 10-step block "
+                         "(block, the fits' default) or keep every step's residuals (none)")
+    ap.add_argument("--grad-mode", default="reverse", choices=("reverse", "forward"),
+                    help="the gradient rows' autodiff: value_and_grad (reverse) or jax.jacfwd "
+                         "(forward: one tangent per parameter, no reverse pass)")
     ap.add_argument("--devices", type=int, default=1,
                     help="local devices each row spreads its batch over (the 2-GPU rows: 2)")
     a = ap.parse_args(argv)
@@ -507,7 +520,8 @@ def _rows(a, model, scen, base, devs, out, rows) -> None:
                     r["kind"] = _label(f"forward (before: {kind.split(':')[1]})", devs)
                 else:
                     r = forward(model, scen, n, devs) if kind == "forward" else \
-                        gradient(model, scen, n, devs)
+                        gradient(model, scen, n, devs, a.grad_checkpoint == "block",
+                                 a.grad_mode)
             except Exception as e:  # out of memory at the largest batches: say so, go on
                 print(f"{kind} batch {n}: {type(e).__name__}: {str(e)[:200]}", flush=True)
                 continue

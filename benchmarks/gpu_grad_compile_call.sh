@@ -33,10 +33,18 @@
 #              LLVM module parallelism with 16 compile threads; autotuning off; sets split by ';'),
 #              each set first tried on a one-op program: a flag this jaxlib refuses skips its row
 #              (OUT/o_flags_<k>.err) instead of aborting the step. Run it after o_base
+#   q_fwdmode  the gradient rows (QGRAD, default 1024) by forward mode (--grad-mode forward:
+#              jax.jacfwd, one tangent per parameter, no reverse pass), empty cache
+#   r_fwdcached the same in a new process with q_fwdmode's caches
+#   s_split    the XLA compile alone: q_fwdmode's and o_base's rows again, each in a new process
+#              whose cache keeps only the exported (traced and lowered) program, XLA's entries
+#              deleted (run it after q_fwdmode and o_base)
 #   f_flags    XLA's GPU flags as this jaxlib lists them (XLA_FLAGS=--help) into OUT/xla_flags.txt
 #   i_one      issue 12's one-trial case (experiments/identifiability.py --case one, tau_d 5 ms):
-#              CMA-ES 24 x 50 and LM on jax.jacfwd (8 starts, LM_STEPS iterations, default 60)
-#              in one process, empty cache; needs the evosax wheels (benchmarks/README.md)
+#              I_METHODS (default CMA-ES 24 x 50 and LM on jax.jacfwd, 8 starts, LM_STEPS
+#              iterations, default 60; I_ARGS more arguments, e.g. "--starts 8 --steps 40" for
+#              gradient_forward) in one process, empty cache; needs the evosax wheels
+#              (benchmarks/README.md)
 # Each step runs bench_throughput.py (native MuJoCo baseline rows included) into OUT/<step>/;
 # the results come back as OUT/grad_compile.tar.gz (no PNGs).
 #
@@ -94,8 +102,8 @@ for s in "${steps[@]}"; do
       echo "== i_one: identifiability --case one (limit $(( $(left) - 10 )) s)"
       MJX_RIDER_JAX_CACHE=/tmp/jc_grad_i PYTHONPATH="$root:${PYTHONPATH:-}" \
         timeout -k 5 "$(( $(left) - 10 ))" "$PYTHON" "$root/experiments/identifiability.py" \
-        --case one --methods cmaes,lm_forward --lm-starts 8 --lm-steps "${LM_STEPS:-60}" \
-        --tau-d 0.005 --out "$out/i_one" 2>&1 | grep -v warp | tail -40
+        --case one --methods "${I_METHODS:-cmaes,lm_forward}" --lm-starts 8 --lm-steps "${LM_STEPS:-60}" \
+        --tau-d 0.005 ${I_ARGS:-} --out "$out/i_one" 2>&1 | grep -v warp | tail -40
       find "$out/i_one" -name 'ckpt_*' -delete ;;
     j_fulljac) rm -rf /tmp/jc_grad_j
       bench j_fulljac /tmp/jc_grad_j 65536 -- --grad-batches 1024 --paper 0 --before 65536 \
@@ -128,6 +136,21 @@ for s in "${steps[@]}"; do
         fi
         rm -rf "/tmp/jc_grad_o$((k + 1))"
         bench "o_flags_$k" "/tmp/jc_grad_o$((k + 1))" "" XLA_FLAGS="${XLA_FLAGS:-} ${osets[$k]}"
+      done ;;
+    q_fwdmode) rm -rf /tmp/jc_grad_q
+      bench q_fwdmode /tmp/jc_grad_q "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
+        --grad-mode forward ;;
+    r_fwdcached) bench r_fwdcached /tmp/jc_grad_q "" -- --grad-batches "${QGRAD:-1024}" \
+      --paper 0 --grad-mode forward ;;
+    s_split)
+      for c in q:/tmp/jc_grad_q o:/tmp/jc_grad_o0; do
+        d=${c#*:}; [ -d "$d/exported" ] || { echo "== s_split: no $d/exported, skipped"; continue; }
+        find "$d" -maxdepth 1 -type f -delete  # XLA's entries; exported/ stays
+        if [ "${c%%:*}" = q ]; then
+          bench s_split_fwd "$d" "" -- --grad-batches "${QGRAD:-1024}" --paper 0 --grad-mode forward
+        else
+          bench s_split_rev "$d" ""
+        fi
       done ;;
     f_flags) XLA_FLAGS=--help "$PYTHON" -c "import jax; jax.numpy.zeros(1).block_until_ready()" \
       > "$out/xla_flags.txt" 2>&1; grep -c -- "--xla_gpu" "$out/xla_flags.txt" ;;

@@ -6,8 +6,9 @@
 Synthetic trials are made by the simulator with known parameters (``tuning.fit.synthesize_trial``)
 plus Gaussian noise, then fitted by each method (``cmaes``; ``gradient``: Adam through the rollouts;
 ``lm``: Levenberg-Marquardt on the secant Jacobian, tuning.least_squares; ``lm_forward``: the same
-on the Jacobian by ``jax.jacfwd`` through the rollouts) from a start away from the truth (every free
-value scaled by 1.3 or 0.7, alternately); the table compares fitted with true values, with the
+on the Jacobian by ``jax.jacfwd`` through the rollouts; ``gradient_forward``: Adam on the gradient
+by ``jax.jacfwd``) from a start away from the truth (every free value scaled by 1.3 or 0.7,
+alternately); the table compares fitted with true values, with the
 uncertainty each method reports, and gives the tracking RMS (fit and held-out trial), the ISO/TS
 18571 rating and the time. Three fit trials load three loops: a 1 g forward sled step (the head
 extends: flexors), a 0.4 g braking plateau (the head flexes: extensors) and a 0.4 g left circle (the
@@ -482,7 +483,7 @@ def fit_all(st: Study, data: Data, methods: list) -> str:
     a = st.args
     results = {}
     for method in methods:
-        base = "lm" if method == "lm_forward" else method
+        base = {"lm_forward": "lm", "gradient_forward": "gradient"}.get(method, method)
         lm = base == "lm"
         run = st.runs / method
         if run.exists() and not a.resume:
@@ -494,7 +495,8 @@ def fit_all(st: Study, data: Data, methods: list) -> str:
                          lr=a.lr, lr_decay=a.lr_decay, popsize=a.popsize,
                          generations=a.generations, sigma0=0.3,
                          starts=a.lm_starts if lm else a.starts,
-                         jacobian="forward" if method == "lm_forward" else "secant"),
+                         jacobian="forward" if method == "lm_forward" else "secant",
+                         autodiff="forward" if method == "gradient_forward" else "reverse"),
             FitConfig(holdout=tuple(data.holdout), settings=st.settings, lead_in=data.lead_in),
             RunConfig(run, a.resume),
         )

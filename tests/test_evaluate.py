@@ -315,3 +315,33 @@ def test_value_and_grad_batch_equals_one_set_at_a_time(model, scenarios, objecti
         np.testing.assert_allclose(np.asarray(grads[k]), np.asarray(g), rtol=1e-8, atol=1e-12)
     assert np.isfinite(float(values[0])) and np.isinf(float(values[1]))
     assert np.all(np.isfinite(np.asarray(grads)))
+
+
+def test_forward_mode_batch_gradient_matches_central_differences(model, scenarios, objective):
+    """``value_and_grad_batch(autodiff="forward")`` (jax.jacfwd, vmapped over sets) gives the loss's
+    derivative: against central finite differences (float64) of the single-set loss, per
+    parameter; its values equal the single-set loss; a failed set stays inf with a finite
+    gradient beside a healthy one."""
+    short = [s.truncated(0.15) for s in scenarios]
+    spec = ParamSpec(
+        (Free("extensor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
+        rp.default_params(cocontraction=[0.2] * 5),
+    )
+    ev = make_evaluator(model, short, objective, SETTINGS)
+    z0 = np.asarray(spec.from_params(spec.base))
+    z_bad = np.asarray(spec.from_params(spec.base._replace(passive_damping=jnp.asarray(1e3))))
+    values, grads, aux = ev.value_and_grad_batch(spec, autodiff="forward")(np.stack([z0, z_bad]))
+    single = jax.jit(ev.loss_fn_single(spec))
+    assert float(values[0]) == pytest.approx(float(single(jnp.asarray(z0))), rel=1e-12)
+    fd = np.empty(spec.dim)
+    for i in range(spec.dim):
+        h = 1e-6 * max(1.0, abs(z0[i]))
+        e = np.zeros(spec.dim)
+        e[i] = h
+        fd[i] = (float(single(jnp.asarray(z0 + e))) - float(single(jnp.asarray(z0 - e)))) / (2 * h)
+    assert np.all(np.abs(fd) > 0)
+    np.testing.assert_allclose(np.asarray(grads[0]), fd, rtol=1e-4)
+    assert np.isinf(float(values[1])) and np.asarray(aux.status)[1].any()
+    assert np.all(np.isfinite(np.asarray(grads)))
+    with pytest.raises(InputError, match="autodiff must be one of"):
+        ev.value_and_grad_batch(spec, autodiff="sideways")

@@ -7,9 +7,17 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from mjx_rider.csvio import InputError
 from tuning.driver import RunConfig
-from tuning.gradient import GradientOptions, curvature_uncertainty, descent, gradient_fit
+from tuning.gradient import (
+    GradientOptions,
+    curvature_uncertainty,
+    descent,
+    gradient_fit,
+    value_and_grad,
+)
 from tuning.runlog import ConfigMismatchError, RunDir
+from tuning.search import SearchConfig
 
 C3 = jnp.array([0.5, -1.0, 2.0])
 W3 = jnp.array([1.0, 3.0, 0.5])
@@ -51,6 +59,31 @@ def test_converges_from_four_starts_at_once():
     assert np.all(r.n_failed == 0) and np.all(r.lr_mult == 1.0)
     assert len(r.history) == 300 and r.history[0]["step"] == 0
     assert r.history[-1]["best_so_far"] <= r.history[0]["best"]
+
+
+def test_forward_autodiff_gives_the_closed_form_gradient_and_the_same_descent():
+    """autodiff="forward" (jax.jacfwd): the quadratic's closed-form gradient 2 W (z - C), with and
+    without an auxiliary output, and a descent whose every step equals reverse mode's."""
+    z = jnp.array([0.3, 0.7, -1.2])
+    want = 2 * W3 * (z - C3)
+    v, g = value_and_grad(quad, "forward")(z)
+    assert float(v) == pytest.approx(float(quad(z)), rel=1e-12)
+    np.testing.assert_allclose(np.asarray(g), np.asarray(want), rtol=1e-12)
+    (v, aux), g = value_and_grad(lambda x, k: (k * quad(x), x[0]), "forward", has_aux=True)(z, 2.0)
+    assert float(v) == pytest.approx(2 * float(quad(z)), rel=1e-12) and float(aux) == 0.3
+    np.testing.assert_allclose(np.asarray(g), 2 * np.asarray(want), rtol=1e-12)
+    fwd = gradient_fit(quad, Z0S, GradientOptions(lr=0.05, autodiff="forward"), steps=40,
+                       run=RunConfig(progress=False))
+    rev = gradient_fit(quad, Z0S, GradientOptions(lr=0.05), steps=40, run=RunConfig(progress=False))
+    np.testing.assert_allclose(fwd.z, rev.z, rtol=1e-12, atol=1e-14)
+    assert [h["best"] for h in fwd.history] == pytest.approx([h["best"] for h in rev.history],
+                                                             rel=1e-12)
+    assert GradientOptions(autodiff="forward").config()["autodiff"] == "forward"
+    assert "autodiff" not in GradientOptions().config()  # older run folders still resume
+    with pytest.raises(InputError, match="autodiff must be one of"):
+        value_and_grad(quad, "sideways")
+    with pytest.raises(InputError, match="autodiff=forward is an option of method gradient"):
+        SearchConfig("cmaes", autodiff="forward")
 
 
 def test_without_final_eval_reports_only_evaluated_points():

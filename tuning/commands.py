@@ -158,6 +158,11 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="gradient: learning rate x F after every step (1: constant)")
     p.add_argument("--clip", type=float, default=1.0, metavar="Z",
                    help="gradient: clip the gradient's global norm to this (0: off)")
+    p.add_argument("--autodiff", choices=("reverse", "forward"), default="reverse",
+                   help="gradient: the gradient by reverse mode (jax.value_and_grad) or by "
+                        "forward mode (jax.jacfwd: one tangent per free parameter; the same "
+                        "gradient, no reverse pass to compile or store: quicker to start for a "
+                        "few parameters over long trials)")
     p.add_argument("--restarts", type=int, default=0, metavar="N",
                    help="cmaes: IPOP restarts; gradient, lm: extra random starts")
     p.add_argument("--out", required=True, metavar="DIR", help="run folder")
@@ -281,7 +286,8 @@ def _search_config(a, method: str) -> SearchConfig:
     return SearchConfig(method=method, seed=a.seed, popsize=a.popsize,
                         generations=a.generations, sigma0=a.sigma0, restarts=a.restarts,
                         steps=a.steps, lr=a.lr, lr_decay=a.lr_decay, clip=a.clip or None,
-                        starts=1 + a.restarts, jacobian=getattr(a, "jacobian", "secant"))
+                        starts=1 + a.restarts, jacobian=getattr(a, "jacobian", "secant"),
+                        autodiff=a.autodiff if method == "gradient" else "reverse")
 
 
 def _scenarios(a, dt):

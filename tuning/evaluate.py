@@ -38,6 +38,7 @@ from mjx_rider.csvio import InputError
 from mjx_rider.model import RiderModel
 from mjx_rider.params import RiderParams
 from mjx_rider.scenarios import Scenario
+from tuning.gradient import value_and_grad
 from tuning.objectives import Objective, Reference
 
 __all__ = [
@@ -182,13 +183,17 @@ class Evaluator:
         return _loss_fn_single(spec, self.batch, self.objective, self.references, self.weights,
                                penalty, report_inf, with_aux)
 
-    def value_and_grad_batch(self, spec, *, penalty: float = DEFAULT_PENALTY):
+    def value_and_grad_batch(self, spec, *, penalty: float = DEFAULT_PENALTY,
+                             autodiff: str = "reverse"):
         """``z_batch -> (values, grads, aux)`` over N parameter sets in one call (the smooth
-        objective; for long horizons build the evaluator with ``Settings(checkpoint=True)``).
+        objective). ``autodiff``: ``reverse`` (``jax.value_and_grad``; for long horizons build the
+        evaluator with ``Settings(checkpoint=True)``) or ``forward`` (``jax.jacfwd``: ``dim``
+        tangents carried along each world's scan, no reverse pass to store, recompute or
+        compile; the same gradient, cheaper for a few parameters over long horizons).
         In one process with several devices (``options.devices``, default all local ones) the
         sets are spread over them (``jax.sharding``; N padded to a multiple of their count)."""
         return _value_and_grad_batch(spec, self.batch, self.objective, self.references,
-                                     self.weights, penalty, self.options.devices)
+                                     self.weights, penalty, self.options.devices, autodiff)
 
 
 def make_evaluator(
@@ -288,13 +293,15 @@ def _grad_shardings(devices, n_leaves: int):
     return len(devs), ((sets,) + (rep,) * n_leaves, (sets,) * 5)
 
 
-def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devices=None):
+def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devices=None,
+                          autodiff: str = "reverse"):
     """``z_batch (N, dim) -> (values (N,), grads (N, dim), SingleAux batch)``: ``vmap`` of
-    ``value_and_grad`` over parameter sets in one compiled call (many starts / candidates of a
-    gradient fit at once; the reported value is +inf for a failed world, its gradient finite),
-    the sets spread over several local devices where there are (:func:`_grad_shardings`)."""
+    ``value_and_grad`` (``autodiff`` reverse) or of ``jax.jacfwd`` (forward) over parameter sets in
+    one compiled call (many starts / candidates of a gradient fit at once; the reported value is
+    +inf for a failed world, its gradient finite), the sets spread over several local devices
+    where there are (:func:`_grad_shardings`)."""
     core = _core(spec, batch, objective, w, penalty, True)
-    vg = jax.vmap(jax.value_and_grad(core, has_aux=True), in_axes=(0, None, None))
+    vg = jax.vmap(value_and_grad(core, autodiff, has_aux=True), in_axes=(0, None, None))
     leaves, tree = jax.tree.flatten((batch.drives, refs))
 
     def flat(z, *leaves):  # flat arrays in and out: what jax.export saves
@@ -317,7 +324,8 @@ def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devic
             args = tuple(jax.device_put(a, s) for a, s in zip(args, shardings[0], strict=True))
         if (z.shape, z.dtype) not in programs:
             programs[z.shape, z.dtype] = aot.cached(flat, args, key_fn=forward,
-                                                    tag="value_and_grad_batch",
+                                                    tag=("value_and_grad_batch" if autodiff ==
+                                                         "reverse" else f"grad_{autodiff}_batch"),
                                                     shardings=shardings)
         value, grad, *aux = (x[:n] for x in programs[z.shape, z.dtype][0](*args))
         return value, grad, SingleAux(*aux)

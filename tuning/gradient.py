@@ -42,6 +42,7 @@ import jax.numpy as jnp
 import numpy as np
 import optax
 
+from mjx_rider.csvio import InputError
 from tuning import driver
 
 __all__ = [
@@ -115,6 +116,7 @@ class GradientOptions:
     clip: float | None = 1.0
     failure_lr_factor: float = 0.5
     lr_recovery: float = 1.0
+    autodiff: str = "reverse"  # or "forward": jax.jacfwd, one tangent per parameter
 
     def config(self) -> dict[str, Any]:
         """The JSON-able record of these settings (manifest / checkpoint config)."""
@@ -125,6 +127,8 @@ class GradientOptions:
             "clip": float(self.clip) if self.clip else None,
             "failure_lr_factor": float(self.failure_lr_factor),
             "lr_recovery": float(self.lr_recovery),
+            # recorded only when not the default: run folders from before the option resume
+            **({} if self.autodiff == "reverse" else {"autodiff": self.autodiff}),
         }
 
 
@@ -157,9 +161,36 @@ def _bshape(mask, a):
     return mask.reshape(mask.shape + (1,) * (a.ndim - mask.ndim))
 
 
+AUTODIFF = ("reverse", "forward")
+
+
+def value_and_grad(f: Callable, autodiff: str = "reverse", *, has_aux: bool = False):
+    """``jax.value_and_grad(f, has_aux=has_aux)`` (``autodiff="reverse"``) or the same function
+    by forward mode (``"forward"``: ``jax.jacfwd``, one tangent per component of the first
+    argument, carried along the rollout's scan: no reverse pass to store, recompute or compile;
+    cheaper for a few parameters over long horizons). Both return ``(value, grad)``, or
+    ``((value, aux), grad)`` with ``has_aux``."""
+    if autodiff == "reverse":
+        return jax.value_and_grad(f, has_aux=has_aux)
+    if autodiff != "forward":
+        raise InputError(f"autodiff must be one of {AUTODIFF}, got {autodiff!r}")
+
+    def both(*args):
+        out = f(*args)
+        return (out[0] if has_aux else out), out
+
+    jf = jax.jacfwd(both, has_aux=True)
+
+    def vg(*args):
+        grad, out = jf(*args)
+        return out, grad
+
+    return vg
+
+
 def _make_update(loss_single, tx: optax.GradientTransformation, options: GradientOptions):
     """The compiled device part of a step: per-start ``value_and_grad``, optax, NaN rollback."""
-    vg = jax.vmap(jax.value_and_grad(loss_single))
+    vg = jax.vmap(value_and_grad(loss_single, options.autodiff))
     factor, recovery = options.failure_lr_factor, options.lr_recovery
 
     @jax.jit
@@ -353,6 +384,7 @@ def gradient_fit(loss_single: Callable[[jax.Array], jax.Array], z0s,
         "n_starts": int(z0s.shape[0]), "dim": int(z0s.shape[1]), "dtype": str(z0s.dtype),
         "z0s_sha256": hashlib.sha256(np.ascontiguousarray(z0s).tobytes()).hexdigest(),
         "steps": int(steps), "checkpoint_every": int(checkpoint_every),
+        **{k: oc[k] for k in ("autodiff",) if k in oc},  # only when not reverse (config())
     }
     lp = driver.loop(descent(loss_single, options), z0s, name="gradient_fit", config=config,
                      seeds={"seed": int(seed)}, postfix=_postfix)

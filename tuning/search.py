@@ -31,7 +31,10 @@ class SearchConfig:
     (the spec's inits plus ``starts - 1`` draws of ``spec.sample_z``). Levenberg-Marquardt
     (:mod:`tuning.least_squares`): ``steps`` (iterations at most; it stops when converged) and
     ``starts`` as for gradient, ``jacobian``: ``secant`` (central differences of batched
-    rollouts) or ``forward`` (``jax.jacfwd`` through them). ``seed``: every draw.
+    rollouts) or ``forward`` (``jax.jacfwd`` through them). Gradient: ``autodiff``:
+    ``reverse`` (``jax.value_and_grad``) or ``forward`` (``jax.jacfwd``, one tangent per free
+    parameter: the same gradient without a reverse pass, cheaper to compile and in memory for a
+    few parameters over long horizons). ``seed``: every draw.
     """
 
     method: str = "cmaes"
@@ -46,6 +49,7 @@ class SearchConfig:
     clip: float | None = 1.0
     starts: int = 1
     jacobian: str = "secant"
+    autodiff: str = "reverse"
 
     def __post_init__(self):
         checks = {"popsize": 2, "generations": 0, "steps": 0, "starts": 1, "restarts": 0}
@@ -61,6 +65,12 @@ class SearchConfig:
         if self.jacobian != "secant" and self.method != LM:
             raise InputError(f"search: jacobian={self.jacobian} is an option of method lm, "
                              f"not of {self.method}")
+        if self.autodiff not in ("reverse", "forward"):
+            raise InputError(f"search: autodiff must be reverse or forward, got "
+                             f"{self.autodiff!r}")
+        if self.autodiff != "reverse" and self.method != GRADIENT:
+            raise InputError(f"search: autodiff={self.autodiff} is an option of method "
+                             f"gradient, not of {self.method}")
         if not 0 < self.lr_decay <= 1:
             raise InputError(f"search: lr_decay must be in (0, 1], got {self.lr_decay!r}")
 
@@ -80,7 +90,8 @@ class SearchConfig:
         if self.is_gradient:
             return {"steps": int(self.steps), "lr": float(self.lr),
                     "lr_decay": float(self.lr_decay), "clip": self.clip,
-                    "starts": int(self.starts)}
+                    "starts": int(self.starts),
+                    **({} if self.autodiff == "reverse" else {"autodiff": self.autodiff})}
         return {"popsize": int(self.popsize), "generations": int(self.generations),
                 "sigma0": float(self.sigma0), "restarts": int(self.restarts)}
 
@@ -129,7 +140,8 @@ def search(spec: ParamSpec, config: SearchConfig, run: RunConfig = RunConfig(), 
 
             opt = optax.adam(optax.exponential_decay(config.lr, 1, config.lr_decay))
         res = gradient_fit(loss_single, _starts(spec, config),
-                           GradientOptions(lr=config.lr, optimizer=opt, clip=config.clip),
+                           GradientOptions(lr=config.lr, optimizer=opt, clip=config.clip,
+                                           autodiff=config.autodiff),
                            steps=config.steps, seed=config.seed, run=run,
                            final_eval=final_eval)
         return SearchOutcome(np.asarray(res.best_z), float(res.best_loss), res.history,
