@@ -1,0 +1,101 @@
+"""Where the cold gradient call's time goes: trace, lower and XLA compile of the batched
+gradient program, timed apart (``jax.jit(f).trace`` / ``.lower`` / ``.compile``), no persistent
+cache and no export, for reverse and forward mode, each in its own process.
+
+    python benchmarks/grad_trace_split.py --autodiff reverse|forward [--sets 1024] [--horizon 2]
+        [--export]
+
+The program is ``Evaluator.value_and_grad_batch``'s (the same core, vmapped
+``tuning.gradient.value_and_grad``) on bench_throughput's gradient row: the 2.2 s sled, a
+tracking loss of head pitch against the default parameters' own rollout, the 9 PID gains free.
+Prints one line of seconds: trace, lower, compile, first run, second run. ``--export`` then
+times what ``mjx_rider.aot.cached`` does on a cold start after the same trace: ``jax.export``
+(its trace is JAX's cached one), serialize, deserialize, lower and compile the exported call.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from mjx_rider import model as M
+from mjx_rider import params as rp
+from mjx_rider import rollout
+from mjx_rider import scenarios as sc
+from mjx_rider.batch import make_batch
+from tuning.evaluate import _core
+from tuning.gradient import value_and_grad
+from tuning.objectives import Objective, make_reference
+from tuning.spec import pid_spec
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--autodiff", choices=("reverse", "forward"), required=True)
+    ap.add_argument("--sets", type=int, default=1024)
+    ap.add_argument("--horizon", type=float, default=2.0, help="s after a 0.2 s lead-in")
+    ap.add_argument("--export", action="store_true",
+                    help="then the exported program's route (mjx_rider.aot), timed the same way")
+    a = ap.parse_args(argv)
+    model = M.load()
+    scen = sc.sled(model.dt, lead_in=0.2).truncated(0.2 + a.horizon)
+    settings = rollout.Settings(record_every=10, checkpoint=a.autodiff == "reverse")
+    batch = make_batch(model, [scen], settings)
+    ((out, _, _),) = batch.simulate(rp.default_params())
+    start = int(np.sum(np.asarray(out.t) + scen.t[0] < 0))
+    refs = [make_reference(pitch=np.asarray(out.head)[start:, 0], start=start)]
+    spec = pid_spec()
+    core = _core(spec, batch, Objective({"tracking_rms": 1.0}, t_from=None), np.ones(1), 1e3,
+                 True)
+    vg = jax.vmap(value_and_grad(core, a.autodiff, has_aux=True), in_axes=(0, None, None))
+
+    leaves, tree = jax.tree.flatten((batch.drives, refs))
+
+    def f(z, *leaves):  # flat arrays in and out, as the evaluator's (what jax.export saves)
+        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
+        return value, grad, aux.status
+
+    zs = jnp.asarray(np.asarray(spec.init_z())[None] + 0.1 * np.random.default_rng(0).normal(
+        size=(a.sets, spec.dim)))
+    args = (zs, *leaves)
+    t = [time.perf_counter()]
+    traced = jax.jit(f).trace(*args)
+    t.append(time.perf_counter())
+    lowered = traced.lower()
+    t.append(time.perf_counter())
+    compiled = lowered.compile()
+    t.append(time.perf_counter())
+    jax.block_until_ready(compiled(*args))
+    t.append(time.perf_counter())
+    jax.block_until_ready(compiled(*args))
+    t.append(time.perf_counter())
+    names = ("trace", "lower", "compile", "first run", "second run")
+    dev = jax.devices()[0]
+    print(f"{a.autodiff} | {getattr(dev, 'device_kind', dev.platform)} | {a.sets} sets | "
+          f"{batch.steps} steps | eqns {len(traced.jaxpr.eqns)} | "
+          + " | ".join(f"{n} {t[i + 1] - t[i]:.2f} s" for i, n in enumerate(names)), flush=True)
+    if a.export:
+        t = [time.perf_counter()]
+        exp = jax.export.export(jax.jit(f))(*args)
+        t.append(time.perf_counter())
+        exp = jax.export.deserialize(bytearray(exp.serialize()))
+        t.append(time.perf_counter())
+        lowered = jax.jit(exp.call).trace(*args).lower()
+        t.append(time.perf_counter())
+        compiled = lowered.compile()
+        t.append(time.perf_counter())
+        jax.block_until_ready(compiled(*args))
+        t.append(time.perf_counter())
+        names = ("export", "serialize + deserialize", "lower", "compile", "first run")
+        print(f"{a.autodiff}, exported | "
+              + " | ".join(f"{n} {t[i + 1] - t[i]:.2f} s" for i, n in enumerate(names)),
+              flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
