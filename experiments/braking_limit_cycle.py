@@ -38,7 +38,12 @@ def _scaled(p: PID, kp=1.0, ki=1.0, kd=1.0) -> PID:
 
 
 def variants(base: rp.RiderParams, label: str) -> dict[str, rp.RiderParams]:
+    """The set, each roll / extensor gain scaled alone, and what might make the rectified roll
+    pair cycle: its activation dynamics made symmetric (either time constant set to the
+    other), the derivative filter off or doubled, and tone added to both roller groups."""
     r, e = base.roll, base.extensor
+    rollers = np.zeros(len(M.GROUPS))
+    rollers[[M.GROUPS.index("roll_flex"), M.GROUPS.index("roll_ext")]] = 0.05
     return {
         label: base,
         f"{label}, roll kp x 0.5": base._replace(roll=_scaled(r, kp=0.5)),
@@ -48,6 +53,11 @@ def variants(base: rp.RiderParams, label: str) -> dict[str, rp.RiderParams]:
         f"{label}, roll PID off": base._replace(roll=_scaled(r, 0.0, 0.0, 0.0)),
         f"{label}, extensor ki x 0.5": base._replace(extensor=_scaled(e, ki=0.5)),
         f"{label}, extensor kd x 2": base._replace(extensor=_scaled(e, kd=2.0)),
+        f"{label}, tau_deact = tau_act": base._replace(tau_deact=base.tau_act),
+        f"{label}, tau_act = tau_deact": base._replace(tau_act=base.tau_deact),
+        f"{label}, tau_d 0": base._replace(tau_d=base.tau_d * 0.0),
+        f"{label}, tau_d x 2": base._replace(tau_d=base.tau_d * 2.0),
+        f"{label}, roller tone +0.05": base._replace(cocontraction=base.cocontraction + rollers),
     }
 
 
