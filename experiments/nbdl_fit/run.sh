@@ -16,7 +16,8 @@
 #   validate      mjx_rider validate with the paper-tuned and the physiological parameters
 #
 # The NBDL 15 g runs are held out for validation and are not read here. Sizes: POP, GENS (fit
-# CMA-ES), STEPS (fit gradient), TPOP, TGENS (tune), LIMIT_<step> (s) per step; QUICK=1 makes a
+# CMA-ES), STEPS (fit gradient), FIT_AUTODIFF (fit gradient: reverse, or forward for the
+# gradient by jax.jacfwd), TPOP, TGENS (tune), LIMIT_<step> (s) per step; QUICK=1 makes a
 # CPU smoke run (2+2 runs, tiny searches). FIT_SPEC (default spec_nbdl.json; spec_nbdl_fv.json
 # also frees the muscles' force-velocity curve), FIT_OBJ, FIT_LEAD_IN (s, default 0.5; 2 lets the
 # ripple term see a reflex limit cycle that takes ~1 s to grow; with relative angles add
@@ -115,7 +116,8 @@ for s in "${steps[@]}"; do
     fit-cmaes) run fit-cmaes 300 mjx_rider fit "${fit_args[@]}" --method cmaes \
         --popsize "$POP" --generations "$GENS" "${resume[@]}" --out "$out/fit_cmaes" ;;
     fit-gradient) run fit-gradient 420 mjx_rider fit "${fit_args[@]}" --method gradient \
-        --steps "$STEPS" --lr 0.05 "${resume[@]}" --out "$out/fit_gradient" ;;
+        --steps "$STEPS" --lr 0.05 --autodiff "${FIT_AUTODIFF:-reverse}" "${resume[@]}" \
+        --out "$out/fit_gradient" ;;
     tune-paper) tune_step tune-paper paper pid ;;
     tune-recruit) tune_step tune-recruit recruit "$here/spec_tune_recruit.json" ;;
     tune-physio) tune_step tune-physio physio pid ;;
