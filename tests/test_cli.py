@@ -155,8 +155,9 @@ def test_fit_unknown_holdout_and_empty_dir(tmp_path, capsys):
 
 
 def test_fit_lm_refuses_other_terms_and_a_jacobian_without_lm(tmp_path, capsys):
-    """fit --method lm with a term that is not least squares, and --jacobian forward with
-    another method: one error line each, nothing written, nothing compiled."""
+    """fit --method lm with a term that is not least squares, --jacobian forward with another
+    method and --autodiff forward with one other than gradient: one error line each, nothing
+    written, nothing compiled."""
     t = np.arange(0, 0.5, 0.01)
     write_table(tmp_path / "S02_ok.csv", {"time_s": t, "sled_ax_mps2": 0 * t,
                                           "head_pitch_deg": 0 * t})
@@ -167,6 +168,8 @@ def test_fit_lm_refuses_other_terms_and_a_jacobian_without_lm(tmp_path, capsys):
     assert "method lm" in line and "activation_ripple=30" in line
     assert cli.main([*base, "--method", "cmaes", "--jacobian", "forward"]) == 2
     assert "jacobian=forward is an option of method lm" in _error_line(capsys)
+    assert cli.main([*base, "--method", "cmaes", "--autodiff", "forward"]) == 2
+    assert "autodiff=forward is an option of method gradient" in _error_line(capsys)
     assert not (tmp_path / "run").exists()
 
 

@@ -287,7 +287,7 @@ def _search_config(a, method: str) -> SearchConfig:
                         generations=a.generations, sigma0=a.sigma0, restarts=a.restarts,
                         steps=a.steps, lr=a.lr, lr_decay=a.lr_decay, clip=a.clip or None,
                         starts=1 + a.restarts, jacobian=getattr(a, "jacobian", "secant"),
-                        autodiff=a.autodiff if method == "gradient" else "reverse")
+                        autodiff=getattr(a, "autodiff", "reverse"))
 
 
 def _scenarios(a, dt):
