@@ -2,7 +2,7 @@
 parent's ``XLA_FLAGS``), float64, a compilation cache in the working directory (so the reverse
 pass goes through ``mjx_rider.aot``'s export). Writes the batched gradient of 3 parameter sets
 spread over both devices (exported, then again from the saved export), and the same on one
-device, to the ``.npz`` named by ``argv[1]``."""
+device, and by forward mode spread over both, to the ``.npz`` named by ``argv[1]``."""
 
 from __future__ import annotations
 
@@ -36,9 +36,11 @@ def main(out: str) -> None:
     z0 = np.asarray(spec.from_params(spec.base))
     zs = z0[None] + np.array([[0.0, 0.0], [0.2, -0.1], [-0.3, 0.05]])  # 3 sets: padded to 4
     res = {}
-    for name, devs in (("two", None), ("again", None), ("one", (jax.local_devices()[0],))):
+    runs = (("two", None, "reverse"), ("again", None, "reverse"),
+            ("one", (jax.local_devices()[0],), "reverse"), ("fwd", None, "forward"))
+    for name, devs, autodiff in runs:
         ev = make_evaluator(model, scen, obj, settings, options=BatchOptions(devices=devs))
-        f = ev.value_and_grad_batch(spec)
+        f = ev.value_and_grad_batch(spec, autodiff=autodiff)
         values, grads, aux = f(zs)
         res[f"{name}_values"], res[f"{name}_grads"] = np.asarray(values), np.asarray(grads)
         res[f"{name}_status"] = np.asarray(aux.status)

@@ -7,7 +7,8 @@ objective for 3 parameter sets: with the sets spread over both devices (``jax.sh
 padded to 4, the padding cut off), exported by ``mjx_rider.aot`` with its shardings; again from
 that saved export in a new evaluator; and on one device. All three must agree to float64
 round-off, the spread ones must report 2 devices and hold their results on both, and the
-statuses must be the same. ~3 min on 2 cores (two reverse-mode compiles): slow.
+statuses must be the same; the same sets by forward mode (``autodiff="forward"``) spread over
+both devices must agree too. ~3.5 min on 2 cores (two reverse-mode compiles, one forward): slow.
 
 The fit's starts (``tests/_spread_worker.py``, a quadratic, no rider: ~5 s, default suite): 4
 starts for 6 Adam steps spread over 2 CPU devices end where the same steps on one device end,
@@ -41,6 +42,10 @@ def test_value_and_grad_batch_spread_over_two_devices_equals_one(tmp_path):
     np.testing.assert_allclose(r["two_values"], r["one_values"], rtol=1e-10)
     np.testing.assert_allclose(r["two_grads"], r["one_grads"], rtol=1e-8, atol=1e-12)
     assert np.all(np.isfinite(r["two_grads"])) and np.any(r["two_grads"] != 0)
+    # forward mode (jax.jacfwd) spread over both devices: the same values and derivative
+    assert int(r["fwd_spread"]) == 2 and str(r["fwd_how"]) == "exported"
+    np.testing.assert_allclose(r["fwd_values"], r["one_values"], rtol=1e-10)
+    np.testing.assert_allclose(r["fwd_grads"], r["one_grads"], rtol=1e-8, atol=1e-12)
 
 
 def _run_worker(worker: Path, out: Path, timeout: int):
