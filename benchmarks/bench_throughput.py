@@ -343,27 +343,35 @@ def forward(model, scen, n: int, devs) -> dict:
             "peak_mem_gb": _peak_gb(device), "status_ok": int((res.status == 0).sum())}
 
 
-def gradient(model, scen, n: int, devs, checkpoint: bool = True, mode: str = "reverse") -> dict:
+def tracking_problem(model, scen, n: int, devs, checkpoint: bool, seed: int):
+    """``(evaluator, spec, zs)`` of the gradient rows: RMS head-pitch tracking of
+    ``default_params()``' own rollout on ``scen`` (recorded every 10 steps), the 9 PID gains
+    free, ``n`` sets drawn around the spec's start. ``checkpoint``: each 10-step record block
+    recomputed in the reverse pass (the default of every fit); False keeps every step's
+    residuals instead (one copy of the step less to compile and run, ~residuals x steps x
+    worlds of device memory)."""
     from mjx_rider.batch import BatchOptions
     from tuning.evaluate import make_evaluator
     from tuning.objectives import Objective, make_reference
     from tuning.spec import pid_spec
 
-    # checkpoint: each 10-step record block recomputed in the reverse pass (the default of
-    # every fit); False keeps every step's residuals instead (one copy of the step less to
-    # compile and run, ~residuals x steps x worlds of device memory)
-    # mode forward: jax.jacfwd (no reverse pass; the checkpoint is then moot)
-    settings = rollout.Settings(record_every=10, checkpoint=checkpoint and mode == "reverse")
+    settings = rollout.Settings(record_every=10, checkpoint=checkpoint)
     batch = make_batch(model, [scen], settings)
     ((out, _, _),) = batch.simulate(rp.default_params())
     start = int(np.sum(np.asarray(out.t) + scen.t[0] < 0))
     ref = make_reference(pitch=np.asarray(out.head)[start:, 0], start=start)
     ev = make_evaluator(model, [scen], Objective({"tracking_rms": 1.0}, t_from=None), settings,
                         references=[ref], options=BatchOptions(devices=tuple(devs)))
-    device = devs[0]
     spec = pid_spec()
-    zs = jnp.asarray(np.asarray(spec.init_z())[None] + 0.1 * np.random.default_rng(n).normal(
+    zs = jnp.asarray(np.asarray(spec.init_z())[None] + 0.1 * np.random.default_rng(seed).normal(
         size=(n, spec.dim)))
+    return ev, spec, zs
+
+
+def gradient(model, scen, n: int, devs, checkpoint: bool = True, mode: str = "reverse") -> dict:
+    # mode forward: jax.jacfwd (no reverse pass; the checkpoint is then moot)
+    ev, spec, zs = tracking_problem(model, scen, n, devs, checkpoint and mode == "reverse", n)
+    batch, device = ev.batch, devs[0]
     with jax.default_device(device):
         f = ev.value_and_grad_batch(spec, autodiff=mode)
         t0 = time.perf_counter()

@@ -5,8 +5,8 @@ cache and no export, for reverse and forward mode, each in its own process.
     python benchmarks/grad_trace_split.py --autodiff reverse|forward [--sets 1024] [--horizon 2]
         [--export]
 
-The program is ``Evaluator.value_and_grad_batch``'s (the same core, vmapped
-``tuning.gradient.value_and_grad``) on bench_throughput's gradient row: the 2.2 s sled, a
+The program is ``Evaluator.value_and_grad_batch``'s (``tuning.evaluate.grad_program``, before its
+cache and sharding) on bench_throughput's gradient row (``tracking_problem``): the 2.2 s sled, a
 tracking loss of head pitch against the default parameters' own rollout, the 9 PID gains free.
 Prints one line of seconds: trace, lower, compile, first run, second run. ``--export`` then
 times what ``mjx_rider.aot.cached`` does on a cold start after the same trace: ``jax.export``
@@ -16,21 +16,18 @@ times what ``mjx_rider.aot.cached`` does on a cold start after the same trace: `
 from __future__ import annotations
 
 import argparse
+import sys
 import time
+from pathlib import Path
 
 import jax
-import jax.numpy as jnp
-import numpy as np
 
 from mjx_rider import model as M
-from mjx_rider import params as rp
-from mjx_rider import rollout
 from mjx_rider import scenarios as sc
-from mjx_rider.batch import make_batch
-from tuning.evaluate import _core
-from tuning.gradient import value_and_grad
-from tuning.objectives import Objective, make_reference
-from tuning.spec import pid_spec
+from tuning.evaluate import DEFAULT_PENALTY, grad_program
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from bench_throughput import tracking_problem  # the gradient row's problem, shared
 
 
 def main(argv=None) -> int:
@@ -43,24 +40,11 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
     model = M.load()
     scen = sc.sled(model.dt, lead_in=0.2).truncated(0.2 + a.horizon)
-    settings = rollout.Settings(record_every=10, checkpoint=a.autodiff == "reverse")
-    batch = make_batch(model, [scen], settings)
-    ((out, _, _),) = batch.simulate(rp.default_params())
-    start = int(np.sum(np.asarray(out.t) + scen.t[0] < 0))
-    refs = [make_reference(pitch=np.asarray(out.head)[start:, 0], start=start)]
-    spec = pid_spec()
-    core = _core(spec, batch, Objective({"tracking_rms": 1.0}, t_from=None), np.ones(1), 1e3,
-                 True)
-    vg = jax.vmap(value_and_grad(core, a.autodiff, has_aux=True), in_axes=(0, None, None))
-
-    leaves, tree = jax.tree.flatten((batch.drives, refs))
-
-    def f(z, *leaves):  # flat arrays in and out, as the evaluator's (what jax.export saves)
-        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
-        return value, grad, aux.status
-
-    zs = jnp.asarray(np.asarray(spec.init_z())[None] + 0.1 * np.random.default_rng(0).normal(
-        size=(a.sets, spec.dim)))
+    ev, spec, zs = tracking_problem(model, scen, a.sets, jax.local_devices()[:1],
+                                    checkpoint=a.autodiff == "reverse", seed=0)
+    f, _, leaves = grad_program(spec, ev.batch, ev.objective, ev.references, ev.weights,
+                                DEFAULT_PENALTY, a.autodiff)
+    batch = ev.batch
     args = (zs, *leaves)
     t = [time.perf_counter()]
     traced = jax.jit(f).trace(*args)

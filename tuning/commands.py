@@ -19,7 +19,8 @@ import numpy as np
 
 from mjx_rider.csvio import InputError
 from tuning.driver import RunConfig
-from tuning.search import SearchConfig
+from tuning.gradient import AUTODIFF
+from tuning.search import JACOBIANS, SearchConfig
 
 SPEC_PRESETS = ("pid", "fit", "model")
 
@@ -158,7 +159,7 @@ def _common(p: argparse.ArgumentParser) -> None:
                    help="gradient: learning rate x F after every step (1: constant)")
     p.add_argument("--clip", type=float, default=1.0, metavar="Z",
                    help="gradient: clip the gradient's global norm to this (0: off)")
-    p.add_argument("--autodiff", choices=("reverse", "forward"), default="reverse",
+    p.add_argument("--autodiff", choices=AUTODIFF, default=AUTODIFF[0],
                    help="gradient: the gradient by reverse mode (jax.value_and_grad) or by "
                         "forward mode (jax.jacfwd: one tangent per free parameter; the same "
                         "gradient, no reverse pass to compile or store: quicker to start for a "
@@ -245,7 +246,7 @@ def add_subcommands(sub) -> None:
     f.add_argument("--method", choices=("gradient", "cmaes", "lm"), default="gradient",
                    help="search method (lm: Levenberg-Marquardt on the tracking residuals and "
                         "their secant Jacobian; needs --objective tracking_rms alone)")
-    f.add_argument("--jacobian", choices=("secant", "forward"), default="secant",
+    f.add_argument("--jacobian", choices=JACOBIANS, default=JACOBIANS[0],
                    help="lm: the residuals' Jacobian by central secants of batched rollouts, or "
                         "by forward-mode autodiff through them (jax.jacfwd; exact, so it sees "
                         "the delay's 1-step zigzag: give the PID a derivative filter, tau_d)")

@@ -293,6 +293,27 @@ def _grad_shardings(devices, n_leaves: int):
     return len(devs), ((sets,) + (rep,) * n_leaves, (sets,) * 5)
 
 
+def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str = "reverse"):
+    """``(flat, forward, leaves)``: the batched gradient program of
+    :func:`_value_and_grad_batch`, before any caching or sharding. ``flat(z_batch, *leaves) ->
+    (values, grads, aux.value, aux.per_scenario, aux.status)`` takes flat arrays (what
+    ``jax.export`` saves); ``forward`` is the cheap forward trace that keys its saved export
+    (:mod:`mjx_rider.aot`); ``leaves`` are the drives' and references' arrays
+    (``benchmarks/grad_trace_split.py`` times this program's stages apart)."""
+    core = _core(spec, batch, objective, w, penalty, True)
+    vg = jax.vmap(value_and_grad(core, autodiff, has_aux=True), in_axes=(0, None, None))
+    leaves, tree = jax.tree.flatten((batch.drives, refs))
+
+    def flat(z, *leaves):
+        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
+        return value, grad, aux.value, aux.per_scenario, aux.status
+
+    def forward(z, *leaves):
+        return jax.vmap(core, in_axes=(0, None, None))(z, *jax.tree.unflatten(tree, leaves))
+
+    return flat, forward, leaves
+
+
 def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devices=None,
                           autodiff: str = "reverse"):
     """``z_batch (N, dim) -> (values (N,), grads (N, dim), SingleAux batch)``: ``vmap`` of
@@ -300,17 +321,7 @@ def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devic
     one compiled call (many starts / candidates of a gradient fit at once; the reported value is
     +inf for a failed world, its gradient finite), the sets spread over several local devices
     where there are (:func:`_grad_shardings`)."""
-    core = _core(spec, batch, objective, w, penalty, True)
-    vg = jax.vmap(value_and_grad(core, autodiff, has_aux=True), in_axes=(0, None, None))
-    leaves, tree = jax.tree.flatten((batch.drives, refs))
-
-    def flat(z, *leaves):  # flat arrays in and out: what jax.export saves
-        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
-        return value, grad, aux.value, aux.per_scenario, aux.status
-
-    def forward(z, *leaves):  # the cheap trace that keys the saved program (mjx_rider.aot)
-        return jax.vmap(core, in_axes=(0, None, None))(z, *jax.tree.unflatten(tree, leaves))
-
+    flat, forward, leaves = grad_program(spec, batch, objective, refs, w, penalty, autodiff)
     programs = {}
     n_dev, shardings = _grad_shardings(devices, len(leaves))
 

@@ -14,10 +14,12 @@ import numpy as np
 
 from mjx_rider.csvio import InputError
 from tuning.driver import RunConfig
+from tuning.gradient import AUTODIFF
 from tuning.spec import ParamSpec
 
 GRADIENT = "gradient"
 LM = "lm"
+JACOBIANS = ("secant", "forward")  # lm's residual Jacobian: central secants or jax.jacfwd
 
 
 @dataclasses.dataclass(frozen=True)
@@ -59,18 +61,14 @@ class SearchConfig:
         for k in ("lr", "sigma0"):
             if not getattr(self, k) > 0:
                 raise InputError(f"search: {k} must be > 0, got {getattr(self, k)!r}")
-        if self.jacobian not in ("secant", "forward"):
-            raise InputError(f"search: jacobian must be secant or forward, got "
-                             f"{self.jacobian!r}")
-        if self.jacobian != "secant" and self.method != LM:
-            raise InputError(f"search: jacobian={self.jacobian} is an option of method lm, "
-                             f"not of {self.method}")
-        if self.autodiff not in ("reverse", "forward"):
-            raise InputError(f"search: autodiff must be reverse or forward, got "
-                             f"{self.autodiff!r}")
-        if self.autodiff != "reverse" and self.method != GRADIENT:
-            raise InputError(f"search: autodiff={self.autodiff} is an option of method "
-                             f"gradient, not of {self.method}")
+        # each method's own derivative option: its choices (the first the default) and owner
+        for k, choices, owner in (("jacobian", JACOBIANS, LM), ("autodiff", AUTODIFF, GRADIENT)):
+            v = getattr(self, k)
+            if v not in choices:
+                raise InputError(f"search: {k} must be {' or '.join(choices)}, got {v!r}")
+            if v != choices[0] and self.method != owner:
+                raise InputError(f"search: {k}={v} is an option of method {owner}, "
+                                 f"not of {self.method}")
         if not 0 < self.lr_decay <= 1:
             raise InputError(f"search: lr_decay must be in (0, 1], got {self.lr_decay!r}")
 
