@@ -41,6 +41,13 @@ SETS = {  # label -> the folder of a fit's or tune's result.json (None: default_
     "previous NBDL fit (cpu_cmaes_12x50_chin_implicit)": FITS / "cpu_cmaes_12x50_chin_implicit",
     "previous defaults' PIDs (cpu_tune_paper_12x15_chin_refit)":
         FITS / "cpu_tune_paper_12x15_chin_refit",
+    # nineteenth session: the NBDL fit with the peak-time term and the force-velocity curve
+    # free, and the paper's PIDs and the two options tuned on its neck
+    "NBDL fit, peak time weighed (gpu_2026-12-24_ptime)":
+        FITS / "gpu_2026-12-24_ptime" / "chinfv_peak_lead2_onset_rest_ptime" / "fit_cmaes",
+    "its paper tune": FITS / "gpu_2026-12-24_ptime" / "tunes" / "tune-paper",
+    "its physio tune": FITS / "gpu_2026-12-24_ptime" / "tunes" / "tune-physio",
+    "its recruit tune": FITS / "gpu_2026-12-24_ptime" / "tunes" / "tune-recruit",
 }
 WINDOWS = ((0.5, 1.0), (2.5, 3.0))  # s, besides the last 0.5 s
 

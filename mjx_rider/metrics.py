@@ -44,8 +44,9 @@ extremes; a time is scenario time, ``t_offset + Outputs.t``):
 Against a measurement (:class:`Reference`: measured head pitch/roll on the recorded time base,
 from sample ``start``, optionally as changes from that sample; its own samples, not the
 window): ``tracking_rms`` (deg, over the
-measured channels) and ``iso_per_channel`` (the ISO/TS 18571 overall rating of pitch and roll,
-:mod:`mjx_rider.iso18571`).
+measured channels), ``tracking_peak`` (deg) and ``tracking_peak_time`` (ms: the error of the
+peak's size and of its time) and ``iso_per_channel`` (the ISO/TS 18571 overall rating of pitch
+and roll, :mod:`mjx_rider.iso18571`).
 """
 
 from __future__ import annotations
@@ -382,6 +383,39 @@ def tracking_peak(out, measured, mask=None, temperature: float | None = None) ->
         T = float(temperature)
         peak_comp = T * jax.nn.logsumexp(jnp.sqrt(comp**2 + T**2) / T, axis=0)
     ms = jnp.sum(ch * (peak_comp - peak_meas) ** 2) / jnp.maximum(jnp.sum(ch), 1.0)
+    return jnp.sqrt(ms + EPS_DEG**2) if temperature is not None else jnp.sqrt(ms)
+
+
+def peak_index(x) -> jax.Array:
+    """Per column of ``x`` (time first), the sample of its largest magnitude (the first, on a
+    tie): where ``tracking_peak`` and ``tracking_peak_time`` read a peak."""
+    return jnp.argmax(jnp.abs(jnp.asarray(x)), axis=0)
+
+
+def tracking_peak_time(out, measured, mask=None, temperature: float | None = None) -> jax.Array:
+    """Peak-time error (ms): RMS over the measured channels of ``t(peak computed) - t(peak
+    measured)``, each peak the largest magnitude over the reference's samples and its time the
+    recorded ``out.t`` of that sample (for a frontal sled run: when the head's flexion peaks,
+    which ``tracking_peak`` and ``tracking_rms`` do not see where the peak's size is right).
+
+    ``measured`` and ``mask`` as in :func:`tracking_rms`. ``temperature`` None: the time of the
+    exact maximum (the first, on a tie); a number T (deg): the smooth surrogate of the computed
+    peak's time, the soft argmax ``sum_i t_i softmax(|x| / T)_i`` (``|x|`` smoothed as
+    ``sqrt(x^2 + T^2)``): samples within a few T of the peak share its weight, so the time moves
+    continuously with the parameters. The measured peak's time is always exact."""
+    ref = as_reference(measured, mask)
+    comp, meas, ch = _window(out, ref)
+    t = jax.lax.dynamic_slice_in_dim(jnp.asarray(out.t, comp.dtype),
+                                     jnp.asarray(ref.start, jnp.int32), comp.shape[0], 0)
+    t_meas = t[peak_index(meas)]
+    if temperature is None:
+        t_comp = t[peak_index(comp)]
+    else:
+        T = float(temperature)
+        w = jax.nn.softmax(jnp.sqrt(comp**2 + T**2) / T, axis=0)  # (L, 2)
+        t_comp = jnp.sum(w * t[:, None], axis=0)
+    err_ms = 1e3 * (t_comp - t_meas)
+    ms = jnp.sum(ch * err_ms**2) / jnp.maximum(jnp.sum(ch), 1.0)
     return jnp.sqrt(ms + EPS_DEG**2) if temperature is not None else jnp.sqrt(ms)
 
 

@@ -246,6 +246,20 @@ def _check_identified(rep, spec, truth, trial, tmp_path, model):
     h = np.asarray(fo.head)[int(pt.reference.start)]
     assert tr.onset_tilt_deg == pytest.approx(float(np.hypot(h[0], h[1])), rel=1e-5, abs=1e-4)
     assert "head tilt at the first sample (deg)" in (tmp_path / "report.md").read_text()
+    # the flexion peak and its time, simulated and measured, per trial: numpy's argmax of |x| of
+    # the same rollout at the reference samples and of the measurement
+    sim = prepare.simulated(pt, fo)[:, 0]
+    i, j = int(np.abs(sim).argmax()), int(np.abs(pt.measured[:, 0]).argmax())
+    pk = tr.peaks["pitch"]
+    assert set(tr.peaks) == {"pitch"}
+    assert pk["simulated_deg"] == pytest.approx(sim[i], rel=1e-5)
+    assert pk["measured_deg"] == pytest.approx(pt.measured[j, 0], rel=1e-12)
+    assert (pk["simulated_time_s"], pk["measured_time_s"]) == (pytest.approx(pt.t[i]),
+                                                               pytest.approx(pt.t[j]))
+    row = next(r for r in (tmp_path / "report.md").read_text().splitlines()
+               if r.startswith(f"| {trial.name} |"))
+    assert f"| {sim[i]:.1f} / {pt.measured[j, 0]:.1f} | {1e3 * pt.t[i]:.0f} / " in row
+    assert d["trials"][0]["peaks"]["pitch"]["measured_time_s"] == pytest.approx(pt.t[j])
     man = json.loads((tmp_path / "manifest.json").read_text())
     assert man["config"]["fit"]["method"] == rep.method
     assert man["inputs"][f"trial:{trial.name}"]["sha256"] == trial.sha256

@@ -152,6 +152,50 @@ def test_tracking_peak_matches_numpy_and_its_surrogate_bounds_it():
     assert np.isfinite(float(g)) and float(g) == pytest.approx(np.abs(sim[:, 0]).max(), rel=0.05)
 
 
+def test_tracking_peak_time_matches_numpy_and_its_surrogate_moves_with_the_peak():
+    """The peak-time error is t(argmax|x_sim|) - t(argmax|x_meas|) per measured channel (ms),
+    RMS over the channels, on the outputs' own clock from the reference's start; the smooth
+    surrogate is near it for a sharp peak, and its derivative with respect to a shift of the
+    simulated peak is 1 ms per ms (float64 central differences of the surrogate itself)."""
+    from tuning.objectives import Objective
+
+    o = _outputs()
+    start, L = 20, 120
+    sim = np.asarray(o.head)[start:start + L, :2]
+    t = np.asarray(o.t)[start:start + L]
+    rng = np.random.default_rng(5)
+    meas = np.roll(sim, 7, axis=0) + rng.normal(0, 0.05, sim.shape)  # peaks ~70 ms later
+    dt_ms = 1e3 * (t[np.abs(sim).argmax(0)] - t[np.abs(meas).argmax(0)])
+    both = metrics.make_reference(pitch=meas[:, 0], roll=meas[:, 1], start=start)
+    pitch_only = metrics.make_reference(pitch=meas[:, 0], start=start)
+    assert float(metrics.tracking_peak_time(o, both)) == pytest.approx(
+        np.sqrt(np.mean(dt_ms**2)))
+    assert float(metrics.tracking_peak_time(o, pitch_only)) == pytest.approx(abs(dt_ms[0]))
+    assert abs(dt_ms[0]) > 30  # the test's premise: the shift is seen
+    obj = Objective({"tracking_peak_time": 1.0}, t_from=None, peak_temperature=0.05)
+    assert float(obj(o, 0, pitch_only, smooth=False)) == pytest.approx(abs(dt_ms[0]))
+    assert float(obj(o, 0, pitch_only)) == pytest.approx(abs(dt_ms[0]), abs=DT * 1e3)
+
+    # a Gaussian pulse whose centre c moves: the surrogate's time follows c continuously
+    jnp = jax.numpy
+    # float64 (conftest.py)
+    tt = jnp.asarray(DT * np.arange(200), jnp.float64)
+    ref = metrics.make_reference(pitch=np.zeros(200), start=0)
+    ref = ref._replace(head=ref.head.at[:, 0].set(30.0 * jnp.exp(-((tt - 1.0) / 0.1) ** 2)))
+
+    def err(c):
+        pulse = 30.0 * jnp.exp(-((tt - c) / 0.1) ** 2)
+        head = jnp.zeros((200, 3), jnp.float64).at[:, 0].set(pulse)
+        return metrics.tracking_peak_time(o._replace(t=tt, head=head), ref, temperature=2.0)
+
+    c, h = 0.9234, 1e-6
+    fd = (err(c + h) - err(c - h)) / (2 * h)
+    g = jax.grad(err)(c)
+    assert float(g) == pytest.approx(float(fd), rel=1e-6)
+    assert float(g) == pytest.approx(-1e3, rel=0.02)  # ms per s, sign of c - 1 < 0
+    assert float(err(c)) == pytest.approx(1e3 * (1.0 - c), rel=0.02)
+
+
 def test_onset_tilt_reads_the_head_at_the_references_first_sample():
     """The tilt at the reference's start, whatever the (relative) reference holds: a relative
     tracking error is blind to it, the onset term is not."""

@@ -261,8 +261,9 @@ def add_subcommands(sub) -> None:
                         "(markers zeroed at the start, as in the NBDL sled runs): compare the "
                         "simulated change from that sample")
     f.add_argument("--objective", default="tracking_rms=1", metavar="TERM=W,...",
-                   help="the loss: a tracking term (tracking_rms, deg, tracking_peak, deg, or "
-                        "tracking_iso) plus optional terms: onset_tilt (deg, the head's tilt "
+                   help="the loss: a tracking term (tracking_rms, deg, tracking_peak, deg, "
+                        "tracking_peak_time, ms: when the head's peak comes, or tracking_iso) "
+                        "plus optional terms: onset_tilt (deg, the head's tilt "
                         "at the trial's first sample: relative angles do not see a head that "
                         "starts bent), onset_activation (the group activations held there above "
                         "5 %%: a fit must not meet its trials braced) and terms over the whole "
@@ -326,12 +327,12 @@ def cmd_fit(a: argparse.Namespace) -> int:
     search_cfg = _search_config(a, a.method)
     spec = load_spec(a.spec, a.base, a.init)
     model = _load_model(a)
-    from tuning.objectives import Objective
+    from tuning.objectives import TRACKING, Objective
 
     objective = Objective(parse_objective(a.objective), t_from=None)
     if not objective.tracks:
         raise InputError(f"--objective {a.objective!r}: a fit needs a tracking term "
-                         "(tracking_rms, tracking_peak or tracking_iso)")
+                         f"({', '.join(TRACKING)})")
     if search_cfg.is_lm:
         from tuning.fit import lm_terms
 

@@ -38,9 +38,16 @@ from mjx_rider.csvio import InputError
 from mjx_rider.model import RiderModel
 from tuning.driver import RunConfig
 from tuning.evaluate import make_evaluator
-from tuning.objectives import Objective
+from tuning.objectives import TRACKING, Objective
 from tuning.prepare import CHANNELS, DEFAULT_SETTINGS, PreparedTrial, prepare_trial, residuals
-from tuning.reports import FitReport, TrialReport, plot_trial, summarise, trial_metrics
+from tuning.reports import (
+    FitReport,
+    TrialReport,
+    plot_trial,
+    summarise,
+    trial_metrics,
+    trial_peaks,
+)
 from tuning.runlog import RunDir
 from tuning.search import SearchConfig, SearchOutcome, search
 from tuning.spec import ParamSpec
@@ -236,7 +243,8 @@ def _trial_reports(order: Sequence[PreparedTrial], sims, held_names, rd: RunDir 
             plot = str(plot.relative_to(rd.path))
         chans = tuple(c for c, m in zip(CHANNELS, pt.channels, strict=True) if m)
         reports.append(TrialReport(pt.name, role, pt.trial.input_kind, chans, rms, iso,
-                                   rollout.STATUS[st], len(pt.t), plot, onset, held))
+                                   rollout.STATUS[st], len(pt.t), plot, onset, held,
+                                   trial_peaks(pt, comp)))
     return reports
 
 
@@ -262,9 +270,8 @@ def fit(model: RiderModel, trials: Sequence[Trial | str | Path] | str | Path, sp
     cfg = _manifest_config(model, trials, held, spec, search_cfg, config, prepared)
     rd = _open_run(run, cfg, trials, search_cfg.seed)
     if not config.objective.tracks or config.objective.t_from is not None:
-        raise InputError("fit: the objective needs a tracking term (tracking_rms, "
-                         "tracking_peak or tracking_iso) and the whole recording as its "
-                         "window (t_from=None)")
+        raise InputError(f"fit: the objective needs a tracking term ({', '.join(TRACKING)}) "
+                         "and the whole recording as its window (t_from=None)")
     loss_batch, loss_single = _losses(spec, model, fit_prep, config.settings, config.objective)
     problem, jbatch = None, None
     if search_cfg.is_lm:

@@ -22,6 +22,10 @@ the reports use the same functions), with the smooth surrogate used on the gradi
 * ``tracking_peak``: ``metrics.tracking_peak``: error (deg) of the computed peak against the
   measured one, per measured channel (RMS over channels); surrogate: the computed peak as
   ``T logsumexp(|x| / T)`` (``peak_temperature`` T).
+* ``tracking_peak_time``: ``metrics.tracking_peak_time``: error (ms) of the computed peak's time
+  against the measured one's, per measured channel (RMS over channels); surrogate: the soft
+  argmax of ``|x| / T`` (``peak_temperature`` T). The exact form is a step function of the
+  parameters (the recorded sample of the maximum): for gradient-free search.
 * ``onset_tilt``: ``metrics.onset_tilt``: the head's tilt from upright (deg) at the reference's
   first sample: a relative reference does not see a head that starts bent.
 * ``onset_activation``: ``metrics.onset_activation``: the group activations held at the
@@ -73,6 +77,7 @@ __all__ = [
     "time_weights",
     "tracking_iso",
     "tracking_peak",
+    "tracking_peak_time",
     "tracking_rms",
     "upright_peak",
     "upright_rms",
@@ -88,11 +93,12 @@ TERMS = (
     "activation_ripple",
     "tracking_rms",
     "tracking_peak",
+    "tracking_peak_time",
     "tracking_iso",
     "onset_tilt",
     "onset_activation",
 )
-TRACKING = ("tracking_rms", "tracking_peak", "tracking_iso")
+TRACKING = ("tracking_rms", "tracking_peak", "tracking_peak_time", "tracking_iso")
 # the terms that read a Reference: the tracking ones, and the onset terms (its first sample)
 READS_REFERENCE = (*TRACKING, "onset_tilt", "onset_activation")
 CHANNELS = ("pitch", "roll")
@@ -116,6 +122,7 @@ make_reference = metrics.make_reference
 as_reference = metrics.as_reference
 tracking_rms = metrics.tracking_rms
 tracking_peak = metrics.tracking_peak
+tracking_peak_time = metrics.tracking_peak_time
 onset_tilt = metrics.onset_tilt
 onset_activation = metrics.onset_activation
 iso_per_channel = metrics.iso_per_channel
@@ -219,6 +226,9 @@ class Objective:
             elif k == "tracking_peak":
                 vals[k] = tracking_peak(outputs, reference,
                                         temperature=self.peak_temperature if smooth else None)
+            elif k == "tracking_peak_time":
+                vals[k] = tracking_peak_time(outputs, reference,
+                                             temperature=self.peak_temperature if smooth else None)
             elif k == "tracking_iso":
                 vals[k] = tracking_iso(outputs, reference, smooth=smooth)
         return vals

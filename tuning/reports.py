@@ -39,6 +39,10 @@ class TrialReport:
     # the largest group activation at that sample (metrics.held_at_onset): a fit must not meet
     # its trials braced (seated volunteers rest at a few %: metrics.REST_CAP)
     onset_activation: float | None = None
+    # per measured channel, the flexion (largest-magnitude) peak of the simulation and of the
+    # measurement, signed (deg), and its time on the trial's clock (s): metrics.peak_index, the
+    # sample tracking_peak and tracking_peak_time read
+    peaks: dict[str, dict[str, float]] | None = None
 
 
 @dataclasses.dataclass
@@ -107,9 +111,13 @@ class FitReport:
         for n, d in self.free().items():
             std = "-" if d["std"] is None else f"{d['std']:.3g}"
             lines.append(f"| {n} | {d['value']:.5g} | {std} | [{d['lo']:g}, {d['hi']:g}] |")
+        peak_chans = [c for c in CHANNELS if any(c in (t.peaks or {}) for t in self.trials)]
+        peak_cols = "".join(f" {c} peak, simulated / measured (deg) | its time (ms) |"
+                            for c in peak_chans)
         lines += ["", "| trial | set | status | RMS pitch (deg) | RMS roll (deg) | ISO pitch | "
                   "ISO roll | head tilt at the first sample (deg) | largest group activation "
-                  "there |", "|---|---|---|---|---|---|---|---|---|"]
+                  "there |" + peak_cols, "|---|---|---|---|---|---|---|---|---|"
+                  + "---|---|" * len(peak_chans)]
         for t in self.trials:
             def f(d, k):
                 v = d.get(k)
@@ -117,9 +125,15 @@ class FitReport:
 
             onset = "-" if t.onset_tilt_deg is None else f"{t.onset_tilt_deg:.1f}"
             held = "-" if t.onset_activation is None else f"{t.onset_activation:.3f}"
-            lines.append(f"| {t.name} | {t.role} | {t.status} | {f(t.rms_deg, 'pitch')} | "
-                         f"{f(t.rms_deg, 'roll')} | {f(t.iso, 'pitch')} | {f(t.iso, 'roll')} | "
-                         f"{onset} | {held} |")
+            row = (f"| {t.name} | {t.role} | {t.status} | {f(t.rms_deg, 'pitch')} | "
+                   f"{f(t.rms_deg, 'roll')} | {f(t.iso, 'pitch')} | {f(t.iso, 'roll')} | "
+                   f"{onset} | {held} |")
+            for c in peak_chans:
+                p = (t.peaks or {}).get(c)
+                row += (" - | - |" if p is None else
+                        f" {p['simulated_deg']:.1f} / {p['measured_deg']:.1f} | "
+                        f"{1e3 * p['simulated_time_s']:.0f} / {1e3 * p['measured_time_s']:.0f} |")
+            lines.append(row)
         lines += ["", "| set | trials | mean RMS (deg) | mean ISO |", "|---|---|---|---|"]
         for role, s in self.summary.items():
             lines.append(f"| {role} | {s['n_trials']} | {_fmt(s['rms_deg'])} | "
@@ -138,12 +152,25 @@ def _fmt(x) -> str:
 
 
 
+def trial_peaks(pt: PreparedTrial, comp: np.ndarray) -> dict[str, dict[str, float]]:
+    """Per measured channel the simulated (``comp``, as :func:`tuning.prepare.simulated`) and
+    the measured peak (signed, deg) and its time (s, the trial's clock), each at
+    ``metrics.peak_index``."""
+    i_sim, i_meas = np.asarray(metrics.peak_index(comp)), np.asarray(metrics.peak_index(
+        pt.measured))
+    return {CHANNELS[c]: {"simulated_deg": float(comp[i_sim[c], c]),
+                          "measured_deg": float(pt.measured[i_meas[c], c]),
+                          "simulated_time_s": float(pt.t[i_sim[c]]),
+                          "measured_time_s": float(pt.t[i_meas[c]])}
+            for c in range(2) if pt.channels[c]}
+
+
 def trial_metrics(pt: PreparedTrial, out) -> tuple[dict, dict, np.ndarray, float, float]:
     """``(rms, iso, simulated, onset, held)``: RMS (deg) per measured channel and over all of
     them (``"all"``), the ISO/TS 18571 rating per measured channel (``mjx_rider.metrics``), the
     simulated pitch/roll at the reference samples, the head's tilt at the first of them
     (``metrics.onset_tilt``, deg) and the largest group activation there
-    (``metrics.held_at_onset``)."""
+    (``metrics.held_at_onset``). :func:`trial_peaks` of the simulated series gives the peaks."""
     o = SimpleNamespace(head=jnp.asarray(np.asarray(out.head)),
                         activation=jnp.asarray(np.asarray(out.activation)))
     ref = pt.reference

@@ -23,6 +23,11 @@
 #               plus the chin-chest contact's gap and stiffness: mjx_rider.chin_contact)
 #   chin_peak_lead2_onset_rest  chin_peak_lead2_onset plus onset_activation=50 (the groups'
 #               activation held at onset above 5 %: no fit meets its trials braced)
+#   chin_peak_lead2_onset_rest_r100  the same with activation_ripple=100
+#   chinfv_*    a chin_ variant with spec_nbdl_chin_fv.json (spec_nbdl_chin.json plus the muscles'
+#               force-velocity constants muscle_vmax, muscle_fvmax)
+#   *_ptime     any variant plus tracking_peak_time=$PTIME_W (default 0.2 per ms: the error of
+#               the flexion peak's time, which no other term weighs)
 # TUNES="tune-paper tune-physio ..." runs those run.sh steps (TPOP x TGENS, default 32 x 30) on
 # each variant's fit after it, splitting the rest of the variant's share between them (the fit
 # gets FIT_SHARE %, default 35); TUNE_PAPER=1 is TUNES=tune-paper.
@@ -49,9 +54,14 @@ for i in "${!variants[@]}"; do
   case $v in
     stiff_*) spec=$here/spec_nbdl_stiff.json ;;
     chin_*) spec=$here/spec_nbdl_chin.json ;;
+    chinfv_*) spec=$here/spec_nbdl_chin_fv.json ;;
   esac
   v_obj=${v#stiff_}
-  case ${v_obj#chin_} in
+  v_obj=${v_obj#chin_}
+  v_obj=${v_obj#chinfv_}
+  ptime=
+  case $v_obj in *_ptime) v_obj=${v_obj%_ptime} ptime=,tracking_peak_time=${PTIME_W:-0.2} ;; esac
+  case $v_obj in
     base) obj=tracking_rms=1,activation_ripple=30 lead=0.5 ;;
     peak) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=0.5 ;;
     peak_lead2) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30 lead=2 ;;
@@ -60,8 +70,10 @@ for i in "${!variants[@]}"; do
     lead2_onset_r100) obj=tracking_rms=1,activation_ripple=100,onset_tilt=1 lead=2 ;;
     peak_lead2_onset) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30,onset_tilt=1 lead=2 ;;
     peak_lead2_onset_rest) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=30,onset_tilt=1,onset_activation=50 lead=2 ;;
+    peak_lead2_onset_rest_r100) obj=tracking_rms=1,tracking_peak=0.5,activation_ripple=100,onset_tilt=1,onset_activation=50 lead=2 ;;
     *) echo "unknown variant $v" >&2; exit 2 ;;
   esac
+  obj=$obj$ptime
   fit_share=$share
   [ -n "$tunes" ] && fit_share=$(( share * ${FIT_SHARE:-35} / 100 ))
   echo "== $v: FIT_SPEC=$spec FIT_OBJ=$obj FIT_LEAD_IN=$lead POP=$POP GENS=$GENS (limit $fit_share s)"

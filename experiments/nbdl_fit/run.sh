@@ -24,7 +24,8 @@
 # onset_tilt=1 to FIT_OBJ, or a large search starts the head pre-flexed: experiments/README.md,
 # *The fit on a GPU*), FIT_BASE (a params or result JSON: the fits' start and non-free values;
 # default default_params()), TUNE_FLAGS, OBJ override the
-# losses and options (defaults: the 2026-12-15 runs of experiments/README.md). Each step runs under `timeout`; a step cut off by its
+# losses and options, TUNE_SCENARIOS the tunes' scenarios (defaults: the 2026-12-15 runs of
+# experiments/README.md). Each step runs under `timeout`; a step cut off by its
 # limit resumes with the same command (the fits and tunes checkpoint: RESUME=1).
 set -u
 out=${1:?usage: run.sh OUT_DIR [step ...]}
@@ -80,6 +81,10 @@ fit_args+=("${model_args[@]}")
 # drown the circle and the braking sled (a 12 x 15 CPU run without them: circle worse than ZN)
 TUNE_FLAGS=${TUNE_FLAGS:---zn-relative --start-from-zn}
 OBJ=${OBJ:-upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2,activation_ripple=50}
+# the tunes' scenarios; default_params() since the seventeenth session was tuned with the two 4 s
+# brakings added (experiments/README.md, *The 0.4 g braking's swing is a roll limit cycle*):
+# TUNE_SCENARIOS=sled,circle,braking_0.4g,braking_0.2g_4s,braking_0.4g_4s
+TUNE_SCENARIOS=${TUNE_SCENARIOS:-sled,circle,braking_0.4g}
 
 {
   date -u +%FT%TZ
@@ -106,7 +111,7 @@ tune_step() {  # name base_variant spec
   "$py" "$here/controllers.py" "$out/fit_cmaes/result.json" "$variant" "$out/$variant.json" \
     || return
   run "$name" 420 mjx_rider tune --method cmaes --spec "$spec" --base "$out/$variant.json" \
-    --scenarios sled,circle,braking_0.4g --objective "$OBJ" --popsize "$TPOP" \
+    --scenarios "$TUNE_SCENARIOS" --objective "$OBJ" --popsize "$TPOP" \
     --generations "$TGENS" --seed 0 --no-progress $TUNE_FLAGS "${tune_extra[@]}" \
     "${model_args[@]}" "${resume[@]}" --out "$out/$name"
 }
