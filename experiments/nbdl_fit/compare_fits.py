@@ -7,9 +7,9 @@ beside it). One Markdown table row per fit, printed:
 FIT_DIR holds ``result.json`` (a ``mjx-rider fit`` output) and ``validate/validation.json``.
 Columns: the objective and lead-in, the search (size, seconds), the fit's RMS and ISO on the
 fitted and held-out runs, validate's mean peak and ISO per severity with the runs in the
-volunteers' range, the head's pitch at sled onset (relative angles do not see it), the worst
-activation ripple at rest or in a steady phase, and the free parameters the search left on a
-bound (within 1 % of the range)."""
+volunteers' range, the mean time of the peak (runs in range), the head's pitch at sled onset
+(relative angles do not see it), the worst activation ripple at rest or in a steady phase, and
+the free parameters the search left on a bound (within 1 % of the range)."""
 
 from __future__ import annotations
 
@@ -82,18 +82,19 @@ def row(name: str, folder: Path) -> str:
         f"{s['holdout']['rms_deg']:.2f} / {s['holdout']['iso']:.3f}",
     ]
     if doc is None:
-        cells += ["-"] * 6
+        cells += ["-"] * 7
     else:
         cells += [_nbdl(doc, "8g", "head flexion peak"), _nbdl(doc, "12g", "head flexion peak"),
+                  " / ".join(_nbdl(doc, sev, "time of the peak") for sev in ("8g", "12g")),
                   f"{_nbdl(doc, '8g', 'ISO')} / {_nbdl(doc, '12g', 'ISO')}", _onset(doc),
                   _ripple(doc), _at_bounds(res)]
     return "| " + " | ".join(cells) + " |"
 
 
 HEADER = ("| fit | objective | lead-in s | search | search s | fitted RMS deg / ISO | held-out "
-          "RMS deg / ISO | validate peak 8 g (runs in range) | peak 12 g | validate ISO 8 g / "
-          "12 g | head pitch at onset (deg) | worst ripple (p-p) | on a bound |\n"
-          + "|---" * 13 + "|")
+          "RMS deg / ISO | validate peak 8 g (runs in range) | peak 12 g | peak time 8 g / 12 g "
+          "(ms, runs in range) | validate ISO 8 g / 12 g | head pitch at onset (deg) | worst "
+          "ripple (p-p) | on a bound |\n" + "|---" * 14 + "|")
 
 
 def main(argv=None) -> int:
