@@ -48,6 +48,8 @@ SETS = {  # label -> the folder of a fit's or tune's result.json (None: default_
     "its paper tune": FITS / "gpu_2026-12-24_ptime" / "tunes" / "tune-paper",
     "its physio tune": FITS / "gpu_2026-12-24_ptime" / "tunes" / "tune-physio",
     "its recruit tune": FITS / "gpu_2026-12-24_ptime" / "tunes" / "tune-recruit",
+    "NBDL fit with the reflex boost (gpu_2026-12-24_ptime)":
+        FITS / "gpu_2026-12-24_ptime" / "chinfvb_peak_lead2_onset_rest_ptime" / "fit_cmaes",
 }
 WINDOWS = ((0.5, 1.0), (2.5, 3.0))  # s, besides the last 0.5 s
 

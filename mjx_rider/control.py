@@ -34,6 +34,18 @@ nothing lowered them again, so the antagonists' co-contraction ratcheted up (the
 has no common mode to drift. The roll and yaw PIDs are single rectified PIDs (output in
 [-1, 1]) with ordinary back-calculation at both limits; their integrators are in activation
 units.
+
+The reflex boost (beyond the paper; ``reflex_boost = 0``, the default, turns it off exactly):
+every channel's output is multiplied by ``1 + reflex_boost z`` and kept in [0, 1]. ``z`` in
+[0, 1] is a perturbation state: the share ``a^2 / (a^2 + boost_accel^2)`` of the seat's
+prescribed linear acceleration ``a`` (m/s^2, through the same neural delay as the angles), held
+at its peak and released with the time constant ``boost_release``. At rest ``a = 0``, so ``z``
+stays 0 and the reflex keeps its resting gain; a sled pulse raises it within the delay. Why:
+with one constant gain, the NBDL fit's reflex had to be either stiff enough to time the
+volunteers' flexion peaks (and then it held the head at rest by a limit cycle) or quiet at rest
+(and then the peaks came 40-50 ms early: ``experiments/README.md``, *The flexion peak's time as
+a fit term*). Volunteers brace and startle; this is a simple, fitted stand-in for that, not a
+published model: its saturation of the boosted output does not unwind the PID integrators.
 """
 
 from __future__ import annotations
@@ -55,8 +67,9 @@ class ControllerState(NamedTuple):
     integ: jax.Array  # (4,) integrators: pitch (rad s of -pitch, shared by the flexor and
     # extensor PIDs), unused (0), roll and yaw (activation units)
     prev: jax.Array  # (4,) previous error of each PID (for the derivative)
-    delay: DelayLine
+    delay: DelayLine  # rows: sensed pitch, roll, yaw (rad) and the seat's |acceleration| (m/s^2)
     deriv: jax.Array  # (4,) filtered derivative term of each PID (activation units)
+    arousal: jax.Array  # () in [0, 1], the perturbation state of the reflex boost
 
 
 def delay_init(length: int, first: jax.Array) -> DelayLine:
@@ -78,12 +91,23 @@ def delay_update(line: DelayLine, x: jax.Array, delay: jax.Array, dt: float):
 
 
 def controller_init(delay_steps: int, angles0: jax.Array) -> ControllerState:
+    first = jnp.concatenate([angles0, jnp.zeros(1, angles0.dtype)])  # at rest: no acceleration
     return ControllerState(
         integ=jnp.zeros(4, angles0.dtype),
         prev=jnp.zeros(4, angles0.dtype),
-        delay=delay_init(delay_steps + 2, angles0),
+        delay=delay_init(delay_steps + 2, first),
         deriv=jnp.zeros(4, angles0.dtype),
+        arousal=jnp.zeros((), angles0.dtype),
     )
+
+
+def arousal_step(p: RiderParams, z, accel, dt: float):
+    """The reflex boost's perturbation state (module docstring): the sensed seat acceleration's
+    share ``a^2 / (a^2 + boost_accel^2)``, held at its peak and released with the time constant
+    ``boost_release``."""
+    a2 = accel**2
+    target = a2 / (a2 + jnp.maximum(p.boost_accel, 1e-9) ** 2)
+    return jnp.maximum(target, z * jnp.exp(-dt / jnp.maximum(p.boost_release, dt)))
 
 
 def _deriv(g: PID, e, prev, d_prev, dt, a):
@@ -123,14 +147,19 @@ def _pitch_pair(p: RiderParams, e, s, d_f, d_e, dt, aw):
     return u_f, u_e, s + dt * (e + aw * wind)
 
 
-def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt: float):
-    """One control step. ``angles`` = (pitch, roll, yaw) of the head in rad (paper's signs).
+def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt: float,
+                      accel=0.0):
+    """One control step. ``angles`` = (pitch, roll, yaw) of the head in rad (paper's signs),
+    ``accel`` the magnitude of the seat's prescribed linear acceleration (m/s^2; only the reflex
+    boost reads it).
 
     Returns the new state and the six channel outputs (flexor, extensor, roll_left, roll_right,
     yaw_left, yaw_right) in [0, 1], already multiplied by ``p.feedback``.
     """
-    line, sensed = delay_update(st.delay, angles, p.delay, dt)
+    x = jnp.concatenate([angles, jnp.reshape(jnp.asarray(accel, angles.dtype), (1,))])
+    line, sensed = delay_update(st.delay, x, p.delay, dt)
     pitch, roll, yaw = sensed[0], sensed[1], sensed[2]
+    z = arousal_step(p, st.arousal, sensed[3], dt)
     err = jnp.stack([-pitch, pitch, roll, yaw])
     aw = p.antiwindup
     a = dt / (jnp.maximum(p.tau_d, 0.0) + dt)
@@ -153,7 +182,10 @@ def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt
         ]
     )
     # Yaw: head turned left (+) -> muscles that turn it right (yaw_right channel) and vice versa.
-    new = ControllerState(integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d)
+    new = ControllerState(integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d,
+                          arousal=z)
+    # the reflex boost: every output times 1 + boost z, kept in [0, 1] (boost 0: out exactly)
+    out = jnp.clip(out * (1.0 + p.reflex_boost * z), 0.0, 1.0)
     return new, out * p.feedback
 
 

@@ -122,6 +122,10 @@ class RiderParams(NamedTuple):
     chin_gap: jax.Array  # m, chin-sternum point distance at which the chin meets the chest
     # (mjx_rider.chin_contact: the bone and soft tissue between the two anatomical points)
     chin_stiffness: jax.Array  # N/m^1.5, Hertz stiffness of that contact (0: no contact)
+    reflex_boost: jax.Array  # the reflex's extra gain while the seat is accelerated: outputs x
+    # (1 + reflex_boost z), z the perturbation state (mjx_rider.control; 0: none, the paper)
+    boost_accel: jax.Array  # m/s^2, seat acceleration that gives z = 1/2
+    boost_release: jax.Array  # s, time constant of z's decay after the perturbation
 
 
 def _pid(kp, ki, kd) -> PID:
@@ -157,6 +161,9 @@ def _defaults() -> RiderParams:
         muscle_fvmax=jnp.asarray(MUSCLE_FVMAX, float),
         chin_gap=jnp.asarray(CHIN_GAP, float),
         chin_stiffness=jnp.asarray(CHIN_STIFFNESS, float),
+        reflex_boost=jnp.asarray(0.0, float),  # the paper's constant-gain controller
+        boost_accel=jnp.asarray(9.80665, float),
+        boost_release=jnp.asarray(0.5, float),
     )
 
 

@@ -144,6 +144,15 @@ BOUNDS: dict[str, Bound] = {
     "chin_stiffness": Bound(
         0.0, 1e8, "N/m^1.5", "0 = no chin-chest contact; soft tissue: ~1e4-1e6"
     ),
+    "reflex_boost": Bound(
+        0.0, 100.0, "factor", "0 = the paper's constant-gain reflex; the outputs x (1 + boost z)"
+    ),
+    "boost_accel": Bound(
+        1e-3, 1e3, "m/s^2", "the seat acceleration at which half the boost acts (> 0)"
+    ),
+    "boost_release": Bound(
+        1e-3, 60.0, "s", "how long the boost takes to fade after the perturbation (> 0)"
+    ),
 }
 # Labels of the axes of array fields, for names in messages (and tuning.spec's names).
 AXIS_LABELS: dict[str, tuple[tuple[str, ...], ...]] = {

@@ -181,3 +181,43 @@ def test_rest_activation_script_writes_its_table(tmp_path):
     assert len({g[1].pop() for g in groups}) == len(groups)  # another plant, another rest
     assert all(abs(v) > 5.0 for v in off.values()), off  # the tone's posture, not upright
     assert all(r[2] == "ok" for r in body)
+
+
+def test_reflex_boost_follows_the_seat_acceleration_in_closed_form():
+    """A flexor P term held at kp e (constant pitch, ki = kd = 0) under a seat acceleration
+    pulse of height A from step n0 to n1, through a delay of D whole steps: the output is
+    kp e (1 + boost z), z = A^2 / (A^2 + a_half^2) from step n0 + D on, and after the pulse
+    (from step n1 + D) z decays as exp(-k dt / tau). With reflex_boost = 0 the outputs equal the
+    controller's without any acceleration, bit for bit."""
+    zero = rp.PID(0.0, 0.0, 0.0)
+    kp, e, A, a_half, tau, boost, D = 2.0, 0.1, 30.0, 15.0, 0.05, 1.5, 7
+    p = rp.default_params(flexor=rp.PID(kp, 0.0, 0.0), extensor=zero, roll=zero, yaw=zero,
+                          delay=D * DT, reflex_boost=boost, boost_accel=a_half,
+                          boost_release=tau)
+    n, n0, n1 = 400, 50, 150
+    acc = np.zeros(n)
+    acc[n0:n1] = A
+    angles = jnp.asarray(np.stack([np.full(n, -e), np.zeros(n), np.zeros(n)], 1))
+
+    def run(p, acc):
+        st = control.controller_init(D, angles[0])
+
+        def step(st, x):
+            st, out = control.controller_update(p, st, x[0], DT, x[1])
+            return st, (out[0], st.arousal)
+
+        _, (u, z) = jax.lax.scan(step, st, (angles, jnp.asarray(acc)))
+        return np.asarray(u), np.asarray(z)
+
+    u, z = run(p, acc)
+    k = np.arange(n)
+    zc = np.where(k < n0 + D, 0.0, A**2 / (A**2 + a_half**2))
+    after = k >= n1 + D
+    zc[after] = zc[n1 + D - 1] * np.exp(-(k[after] - (n1 + D - 1)) * DT / tau)
+    np.testing.assert_allclose(z, zc, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(u, np.clip(kp * e * (1 + boost * zc), 0, 1), rtol=1e-12)
+    assert u[n0 + D + 5] > 1.5 * u[n0]  # the premise: the boost is seen
+    # boost 0: the acceleration changes nothing
+    off = p._replace(reflex_boost=jnp.asarray(0.0))
+    np.testing.assert_array_equal(run(off, acc)[0], run(off, np.zeros(n))[0])
+    np.testing.assert_array_equal(run(off, acc)[0], np.full(n, kp * e))

@@ -7,10 +7,12 @@ activation dynamics) stays fixed; what changes is the controller the paper's sce
 tuned with:
 
 * ``paper``: the paper's controller: its three PIDs drive only the paper's groups (the pure
-  flexors, the pure extensors, the rollers: ``recruit`` = 0) with no neural delay;
+  flexors, the pure extensors, the rollers: ``recruit`` = 0) with no neural delay and one
+  constant gain (``reflex_boost`` = 0);
 * ``recruit``: the same, with the fitted recruitment of the other extensor groups by the
   extensor PID kept (a documented option beyond the paper, reported separately);
-* ``physio``: the physiological controller: the fitted delay and recruitment kept.
+* ``physio``: the physiological controller: the fitted delay, recruitment and reflex boost
+  kept.
 
 The PID gains are then free in ``mjx-rider tune --spec pid --base OUT.json``.
 """
@@ -34,7 +36,7 @@ def controller(fitted: rp.RiderParams, variant: str) -> rp.RiderParams:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
     if variant == "physio":
         return fitted
-    p = fitted._replace(delay=np.asarray(0.0))
+    p = fitted._replace(delay=np.asarray(0.0), reflex_boost=np.asarray(0.0))
     if variant == "paper":
         p = p._replace(recruit=np.zeros_like(np.asarray(fitted.recruit)))
     return p

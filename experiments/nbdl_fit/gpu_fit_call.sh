@@ -26,6 +26,7 @@
 #   chin_peak_lead2_onset_rest_r100  the same with activation_ripple=100
 #   chinfv_*    a chin_ variant with spec_nbdl_chin_fv.json (spec_nbdl_chin.json plus the muscles'
 #               force-velocity constants muscle_vmax, muscle_fvmax)
+#   chinfvb_*   the same with spec_nbdl_chin_fv_boost.json (plus the reflex boost: mjx_rider.control)
 #   *_ptime     any variant plus tracking_peak_time=$PTIME_W (default 0.2 per ms: the error of
 #               the flexion peak's time, which no other term weighs)
 # TUNES="tune-paper tune-physio ..." runs those run.sh steps (TPOP x TGENS, default 32 x 30) on
@@ -55,10 +56,12 @@ for i in "${!variants[@]}"; do
     stiff_*) spec=$here/spec_nbdl_stiff.json ;;
     chin_*) spec=$here/spec_nbdl_chin.json ;;
     chinfv_*) spec=$here/spec_nbdl_chin_fv.json ;;
+    chinfvb_*) spec=$here/spec_nbdl_chin_fv_boost.json ;;
   esac
   v_obj=${v#stiff_}
   v_obj=${v_obj#chin_}
   v_obj=${v_obj#chinfv_}
+  v_obj=${v_obj#chinfvb_}
   ptime=
   case $v_obj in *_ptime) v_obj=${v_obj%_ptime} ptime=,tracking_peak_time=${PTIME_W:-0.2} ;; esac
   case $v_obj in
