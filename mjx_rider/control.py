@@ -147,8 +147,7 @@ def _pitch_pair(p: RiderParams, e, s, d_f, d_e, dt, aw):
     return u_f, u_e, s + dt * (e + aw * wind)
 
 
-def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt: float,
-                      accel=0.0):
+def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt: float, accel=0.0):
     """One control step. ``angles`` = (pitch, roll, yaw) of the head in rad (paper's signs),
     ``accel`` the magnitude of the seat's prescribed linear acceleration (m/s^2; only the reflex
     boost reads it).
@@ -182,8 +181,9 @@ def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt
         ]
     )
     # Yaw: head turned left (+) -> muscles that turn it right (yaw_right channel) and vice versa.
-    new = ControllerState(integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d,
-                          arousal=z)
+    new = ControllerState(
+        integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d, arousal=z
+    )
     # the reflex boost: every output times 1 + boost z, kept in [0, 1] (boost 0: out exactly)
     out = jnp.clip(out * (1.0 + p.reflex_boost * z), 0.0, 1.0)
     return new, out * p.feedback

@@ -252,8 +252,9 @@ def plant_step(
     (static): also each tension's derivative in its tendon's velocity (forward mode; each
     muscle's force depends on its own tendon's velocity only)."""
     ang = sensed_angles(st, sensors.xmat_head, sensors.qpos)
-    cstate, chans = control.controller_update(p, state.ctrl, ang, st.dt,
-                                              jnp.linalg.norm(ref.veh_acc[:3]))
+    cstate, chans = control.controller_update(
+        p, state.ctrl, ang, st.dt, jnp.linalg.norm(ref.veh_acc[:3])
+    )
     exc = control.excitation(p, chans, st.channel_mask, st.group_mask)
 
     def tension_of(v):
