@@ -179,7 +179,10 @@ def test_rest_activation_script_writes_its_table(tmp_path):
         g[1].add(off[label])
     assert all(len(g[1]) == 1 for g in groups), groups
     assert len({g[1].pop() for g in groups}) == len(groups)  # another plant, another rest
-    assert all(abs(v) > 5.0 for v in off.values()), off  # the tone's posture, not upright
+    # the reflex held the head: without it the head rests where the passive neck and the tone
+    # put it, away from the reflex's posture (>= 1.6 deg for the set with the least tone)
+    held = {r[0].lstrip("| "): float(r[3]) for r in body if r[1] == "as fitted"}
+    assert all(abs(off[k] - held[k]) > 1.0 for k in off), (off, held)
     assert all(r[2] == "ok" for r in body)
 
 
