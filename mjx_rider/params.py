@@ -199,6 +199,11 @@ def default_params(**overrides) -> RiderParams:
        braking that builds up after the 1.5 s test has ended (rollers 0.09 peak to peak;
        ``experiments/braking_limit_cycle.py``).
 
+    The reflex boost (``reflex_boost``, ``mjx_rider.control``, beyond the paper) is off (0): the
+    paper's controller has one constant gain. Refits of the NBDL neck with it, and the paper's
+    PIDs tuned on their necks, are in ``experiments/README.md``, *The flexion peak's time as a
+    fit term*; none of them is adopted here.
+
     The fit ran with the shared integrator's first form, whose back-calculation could push
     ``s`` past 0 (``mjx_rider.control``). With the fit's own reflex no pitch group's activation
     exceeds 0.31 in the NBDL runs, so the two forms agree there; the PIDs were tuned with the
