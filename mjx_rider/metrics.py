@@ -388,7 +388,8 @@ def tracking_peak(out, measured, mask=None, temperature: float | None = None) ->
 
 def peak_index(x) -> jax.Array:
     """Per column of ``x`` (time first), the sample of its largest magnitude (the first, on a
-    tie): where ``tracking_peak`` and ``tracking_peak_time`` read a peak."""
+    tie): where ``tracking_peak_time`` and the fit's report read a peak (``tracking_peak``'s
+    exact ``max |x|`` is the magnitude there)."""
     return jnp.argmax(jnp.abs(jnp.asarray(x)), axis=0)
 
 

@@ -288,8 +288,8 @@ def _search_config(a, method: str) -> SearchConfig:
     return SearchConfig(method=method, seed=a.seed, popsize=a.popsize,
                         generations=a.generations, sigma0=a.sigma0, restarts=a.restarts,
                         steps=a.steps, lr=a.lr, lr_decay=a.lr_decay, clip=a.clip or None,
-                        starts=1 + a.restarts, jacobian=getattr(a, "jacobian", "secant"),
-                        autodiff=getattr(a, "autodiff", "reverse"))
+                        starts=1 + a.restarts, jacobian=getattr(a, "jacobian", JACOBIANS[0]),
+                        autodiff=getattr(a, "autodiff", AUTODIFF[0]))
 
 
 def _scenarios(a, dt):

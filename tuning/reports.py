@@ -41,7 +41,7 @@ class TrialReport:
     onset_activation: float | None = None
     # per measured channel, the flexion (largest-magnitude) peak of the simulation and of the
     # measurement, signed (deg), and its time on the trial's clock (s): metrics.peak_index, the
-    # sample tracking_peak and tracking_peak_time read
+    # sample tracking_peak_time reads
     peaks: dict[str, dict[str, float]] | None = None
 
 
