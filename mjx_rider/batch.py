@@ -143,8 +143,19 @@ def take(params_batch, idx):
 
 
 def strong(tree):
-    """Strongly typed leaves, so parameter sets built differently share one jit signature."""
-    return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x)), tree)
+    """Strongly typed leaves, so parameter sets built differently share one jit signature.
+
+    Integer and boolean leaves become the default float type: every parameter is a real number,
+    and ``p._replace(boost_accel=np.asarray(50))`` must run as ``50.0`` does, not fail against
+    the compiled float signature."""
+
+    def one(x):
+        a = np.asarray(x)
+        if a.dtype.kind in "biu":
+            return jnp.asarray(a, dtype=jnp.result_type(float))
+        return jnp.asarray(a)
+
+    return jax.tree_util.tree_map(one, tree)
 
 
 # ------------------------------------------------------------------------------------------------

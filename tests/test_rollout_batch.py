@@ -187,3 +187,19 @@ def test_batch_mode_env_sets_what_auto_means(monkeypatch):
     monkeypatch.setenv(MODE_ENV, "fast")
     with pytest.raises(InputError, match=r"MJX_RIDER_BATCH_MODE='fast'.*auto, vmap, loop"):
         make_batch(model, scen)
+
+
+def test_batch_takes_integer_valued_params_as_the_float_ones(setup):
+    """A parameter given as an integer array (``p._replace(boost_accel=np.asarray(50))``) runs
+    through the batch layer as the same float does, on the program compiled for floats; before,
+    it failed deep in JAX against the compiled signature (int32 against float)."""
+    from mjx_rider.batch import make_batch
+
+    scs = setup[0][:1]
+    b = make_batch(load(), scs, CFG)
+    p = default_params()
+    (ref, st_ref, _), = b.simulate(p._replace(boost_accel=np.asarray(50.0), yaw_on=np.asarray(1.0)))
+    (got, st, _), = b.simulate(p._replace(boost_accel=np.asarray(50), yaw_on=np.asarray(True)))
+    assert st == st_ref == 0
+    for name, x, y in zip(rollout.Outputs._fields, got, ref, strict=True):
+        np.testing.assert_array_equal(np.asarray(x), np.asarray(y), err_msg=name)
