@@ -130,6 +130,8 @@ VARIANTS = {
     "cholgrad": "today's step with the Cholesky solve's derivative by autodiff of the "
                 "written-out factor (before 2026-12-24b: no closed-form JVP; the forward "
                 "program is the same)",
+    "noboost": "today's step without the reflex boost's state series (control.boost_series "
+               "read as zeros: the step before ad3bc17 but for the boost's multiply)",
 }
 # mjx's, as before
 _OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False,
@@ -280,6 +282,16 @@ def variant(name: str):
             yield
         finally:
             K.chol_solve = saved_solve
+        return
+    if name == "noboost":  # the boost's series not computed: every step reads 0
+        from mjx_rider import control as C
+
+        saved_series = C.boost_series
+        C.boost_series = lambda p, accel, dt, delay_steps: jnp.zeros_like(accel)
+        try:
+            yield
+        finally:
+            C.boost_series = saved_series
         return
     if name == "nochin":
         saved_force = chin_contact.generalised_force

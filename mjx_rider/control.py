@@ -38,14 +38,21 @@ units.
 The reflex boost (beyond the paper; ``reflex_boost = 0``, the default, turns it off exactly):
 every channel's output is multiplied by ``1 + reflex_boost z`` and kept in [0, 1]. ``z`` in
 [0, 1] is a perturbation state: the share ``a^2 / (a^2 + boost_accel^2)`` of the seat's
-prescribed linear acceleration ``a`` (m/s^2, through the same neural delay as the angles), held
-at its peak and released with the time constant ``boost_release``. At rest ``a = 0``, so ``z``
-stays 0 and the reflex keeps its resting gain; a sled pulse raises it within the delay. Why:
-with one constant gain, the NBDL fit's reflex had to be either stiff enough to time the
-volunteers' flexion peaks (and then it held the head at rest by a limit cycle) or quiet at rest
-(and then the peaks came 40-50 ms early: ``experiments/README.md``, *The flexion peak's time as
-a fit term*). Volunteers brace and startle; this is a simple, fitted stand-in for that, not a
-published model: its saturation of the boosted output does not unwind the PID integrators.
+prescribed linear acceleration ``a`` (m/s^2, read through the same neural delay and linear
+interpolation as the angles), held at its peak and released with the time constant
+``boost_release``. At rest ``a = 0``, so ``z`` stays 0 and the reflex keeps its resting gain; a
+sled pulse raises it within the delay. Why: with one constant gain, the NBDL fit's reflex had to
+be either stiff enough to time the volunteers' flexion peaks (and then it held the head at rest
+by a limit cycle) or quiet at rest (and then the peaks came 40-50 ms early:
+``experiments/README.md``, *The flexion peak's time as a fit term*). Volunteers brace and
+startle; this is a simple, fitted stand-in for that, not a published model: its saturation of
+the boosted output does not unwind the PID integrators.
+
+The seat's acceleration is prescribed, so ``z`` depends on the parameters and the scenario only,
+not on the rider's state: :func:`boost_series` computes its whole series before the step loop
+(an associative scan) and each step reads its sample. Updated inside the loop (a fourth
+delay-line column and the state, until 2026-12-25) it cost 2 % of the H100's forward rate
+(``benchmarks/results/gpu_2026-12-25.md``).
 """
 
 from __future__ import annotations
@@ -67,13 +74,20 @@ class ControllerState(NamedTuple):
     integ: jax.Array  # (4,) integrators: pitch (rad s of -pitch, shared by the flexor and
     # extensor PIDs), unused (0), roll and yaw (activation units)
     prev: jax.Array  # (4,) previous error of each PID (for the derivative)
-    delay: DelayLine  # rows: sensed pitch, roll, yaw (rad) and the seat's |acceleration| (m/s^2)
+    delay: DelayLine  # rows: sensed pitch, roll, yaw (rad)
     deriv: jax.Array  # (4,) filtered derivative term of each PID (activation units)
-    arousal: jax.Array  # () in [0, 1], the perturbation state of the reflex boost
 
 
 def delay_init(length: int, first: jax.Array) -> DelayLine:
     return DelayLine(jnp.tile(first[None, :], (length, 1)), jnp.asarray(0, jnp.int32))
+
+
+def _delay_index(delay, dt: float, delay_steps: int):
+    """(whole steps back, interpolation weight) of a ``delay`` (s) on a line that holds
+    ``delay_steps`` steps of history (longer delays are clipped to it)."""
+    s = jnp.clip(delay / dt, 0.0, float(delay_steps))
+    i0 = jnp.floor(s)
+    return i0.astype(jnp.int32), s - i0
 
 
 def delay_update(line: DelayLine, x: jax.Array, delay: jax.Array, dt: float):
@@ -81,33 +95,48 @@ def delay_update(line: DelayLine, x: jax.Array, delay: jax.Array, dt: float):
     n = line.buf.shape[0]
     k = (line.k + 1) % n
     buf = line.buf.at[k].set(x)
-    s = jnp.clip(delay / dt, 0.0, n - 2.0)
-    i0 = jnp.floor(s)
-    w = s - i0
-    i0 = i0.astype(jnp.int32)
+    i0, w = _delay_index(delay, dt, n - 2)
     a = buf[(k - i0) % n]
     b = buf[(k - i0 - 1) % n]
     return DelayLine(buf, k), (1.0 - w) * a + w * b
 
 
 def controller_init(delay_steps: int, angles0: jax.Array) -> ControllerState:
-    first = jnp.concatenate([angles0, jnp.zeros(1, angles0.dtype)])  # at rest: no acceleration
     return ControllerState(
         integ=jnp.zeros(4, angles0.dtype),
         prev=jnp.zeros(4, angles0.dtype),
-        delay=delay_init(delay_steps + 2, first),
+        delay=delay_init(delay_steps + 2, angles0),
         deriv=jnp.zeros(4, angles0.dtype),
-        arousal=jnp.zeros((), angles0.dtype),
     )
 
 
-def arousal_step(p: RiderParams, z, accel, dt: float):
-    """The reflex boost's perturbation state (module docstring): the sensed seat acceleration's
-    share ``a^2 / (a^2 + boost_accel^2)``, held at its peak and released with the time constant
-    ``boost_release``."""
-    a2 = accel**2
-    target = a2 / (a2 + jnp.maximum(p.boost_accel, 1e-9) ** 2)
-    return jnp.maximum(target, z * jnp.exp(-dt / jnp.maximum(p.boost_release, dt)))
+def _hold_release(x, y):
+    """Two steps ``z -> max(share, decay z)`` composed, ``x`` first (associative)."""
+    (s1, c1), (s2, c2) = x, y
+    return jnp.maximum(s2, c2 * s1), c1 * c2
+
+
+def boost_series(p: RiderParams, accel: jax.Array, dt: float, delay_steps: int) -> jax.Array:
+    """The reflex boost's perturbation state ``z`` after each step (module docstring), ``(T,)``
+    from the seat's prescribed acceleration magnitude ``accel`` at each step (m/s^2, ``(T,)``,
+    0 before the first step as at rest): read ``p.delay`` back (linearly interpolated, at most
+    ``delay_steps`` steps, as :func:`delay_update` reads the angles), its share
+    ``a^2 / (a^2 + boost_accel^2)``, held at its peak and released with the time constant
+    ``boost_release`` (``z_t = max(share_t, exp(-dt / boost_release) z_{t-1})``, ``z_{-1} = 0``)."""
+    i0, w = _delay_index(p.delay, dt, delay_steps)
+    t = jnp.arange(accel.shape[0])
+
+    def back(j):  # the acceleration j steps back, 0 before the first step
+        k = t - j
+        return jnp.where(k >= 0, accel[jnp.maximum(k, 0)], 0.0)
+
+    sensed = (1.0 - w) * back(i0) + w * back(i0 + 1)
+    a2 = sensed**2
+    share = a2 / (a2 + jnp.maximum(p.boost_accel, 1e-9) ** 2)
+    decay = jnp.broadcast_to(jnp.exp(-dt / jnp.maximum(p.boost_release, dt)), share.shape)
+    # an associative scan, not a loop of T steps: on the GPU a while loop's iterations cost
+    # more than the whole series (benchmarks/results/gpu_2026-12-25.md)
+    return jax.lax.associative_scan(_hold_release, (share, decay))[0]
 
 
 def _deriv(g: PID, e, prev, d_prev, dt, a):
@@ -147,18 +176,15 @@ def _pitch_pair(p: RiderParams, e, s, d_f, d_e, dt, aw):
     return u_f, u_e, s + dt * (e + aw * wind)
 
 
-def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt: float, accel=0.0):
+def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt: float, z=0.0):
     """One control step. ``angles`` = (pitch, roll, yaw) of the head in rad (paper's signs),
-    ``accel`` the magnitude of the seat's prescribed linear acceleration (m/s^2; only the reflex
-    boost reads it).
+    ``z`` the reflex boost's perturbation state at this step (:func:`boost_series`).
 
     Returns the new state and the six channel outputs (flexor, extensor, roll_left, roll_right,
     yaw_left, yaw_right) in [0, 1], already multiplied by ``p.feedback``.
     """
-    x = jnp.concatenate([angles, jnp.reshape(jnp.asarray(accel, angles.dtype), (1,))])
-    line, sensed = delay_update(st.delay, x, p.delay, dt)
+    line, sensed = delay_update(st.delay, angles, p.delay, dt)
     pitch, roll, yaw = sensed[0], sensed[1], sensed[2]
-    z = arousal_step(p, st.arousal, sensed[3], dt)
     err = jnp.stack([-pitch, pitch, roll, yaw])
     aw = p.antiwindup
     a = dt / (jnp.maximum(p.tau_d, 0.0) + dt)
@@ -181,9 +207,7 @@ def controller_update(p: RiderParams, st: ControllerState, angles: jax.Array, dt
         ]
     )
     # Yaw: head turned left (+) -> muscles that turn it right (yaw_right channel) and vice versa.
-    new = ControllerState(
-        integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d, arousal=z
-    )
+    new = ControllerState(integ=jnp.stack([i0, i1, i2, i3]), prev=err, delay=line, deriv=d)
     # the reflex boost: every output times 1 + boost z, kept in [0, 1] (boost 0: out exactly)
     out = jnp.clip(out * (1.0 + p.reflex_boost * z), 0.0, 1.0)
     return new, out * p.feedback

@@ -246,15 +246,15 @@ def plant_step(
     sensors: Sensors,
     ref: Reference,
     with_dv: bool = False,
+    boost_state=0.0,
 ) -> tuple[PlantState, PlantOutput]:
     """One step of the plant: controller -> excitation -> muscle forces (from the activation
     at the start of the step) -> activation update -> passive and drive forces. ``with_dv``
     (static): also each tension's derivative in its tendon's velocity (forward mode; each
-    muscle's force depends on its own tendon's velocity only)."""
+    muscle's force depends on its own tendon's velocity only). ``boost_state``: the reflex
+    boost's perturbation state at this step (``control.boost_series``)."""
     ang = sensed_angles(st, sensors.xmat_head, sensors.qpos)
-    cstate, chans = control.controller_update(
-        p, state.ctrl, ang, st.dt, jnp.linalg.norm(ref.veh_acc[:3])
-    )
+    cstate, chans = control.controller_update(p, state.ctrl, ang, st.dt, boost_state)
     exc = control.excitation(p, chans, st.channel_mask, st.group_mask)
 
     def tension_of(v):

@@ -70,7 +70,7 @@ import jax.numpy as jnp
 import numpy as np
 from mujoco import mjx
 
-from mjx_rider import helmet, kinematics, passive, plant
+from mjx_rider import control, helmet, kinematics, passive, plant
 from mjx_rider.model import RiderModel
 from mjx_rider.params import MAX_DELAY_S, RiderParams
 from mjx_rider.scenarios import Drive
@@ -198,10 +198,11 @@ def _implicit_muscle_qacc(mx, d, pl: kinematics.Plan, g, dtension_dv):
         return jnp.linalg.solve(a, d.qfrc_smooth)
 
 
-def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_step):
+def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_step, boost=0.0):
     """One Euler step of the rider; a world that fails is frozen at its last good state.
     ``carry.qpos`` holds the vehicle's x, y, z relative to ``ref.veh_pos`` (the moving origin);
-    ``veh_step`` moves the origin to the next step's reference."""
+    ``veh_step`` moves the origin to the next step's reference; ``boost`` is the reflex boost's
+    state at this step (``control.boost_series``, computed before the loop)."""
     st = prog.st
     here = ref  # the reference as the plant sees it: the vehicle's x, y, z at the origin
     ref = ref._replace(veh_pos=ref.veh_pos.at[:3].set(0.0))
@@ -221,7 +222,14 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
     )
     with jax.named_scope("plant"):  # the scopes name the stages in profiles
         ps, po = plant.plant_step(
-            st, prog.constants, p, carry.plant, sensors, ref, with_dv=prog.cfg.implicit_muscles
+            st,
+            prog.constants,
+            p,
+            carry.plant,
+            sensors,
+            ref,
+            with_dv=prog.cfg.implicit_muscles,
+            boost_state=boost,
         )
     d = d.replace(ctrl=po.ctrl, qfrc_applied=po.qfrc_applied)
     d = kinematics.fwd_actuation(mx, d, prog.plan, g)
@@ -279,12 +287,25 @@ def _traced_rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive)
     mx = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)  # the head wears p's helmet
     d0, carry = _initial(prog, mx, p, drive)
     nrec = drive.veh_pos.shape[0] // ne
-    ref = (drive.veh_pos, drive.veh_vel, drive.veh_acc, drive.t1_pos, drive.t1_vel, drive.veh_step)
+    # the reflex boost's state depends on the prescribed seat motion only: its whole series
+    # here, outside the step loop (mjx_rider.control, the module docstring)
+    boost = control.boost_series(
+        p, jnp.linalg.norm(drive.veh_acc[:, :3], axis=-1), prog.st.dt, prog.delay_steps
+    )
+    ref = (
+        drive.veh_pos,
+        drive.veh_vel,
+        drive.veh_acc,
+        drive.t1_pos,
+        drive.t1_vel,
+        drive.veh_step,
+        boost,
+    )
     ref = jax.tree_util.tree_map(lambda x: x[: nrec * ne].reshape((nrec, ne) + x.shape[1:]), ref)
 
     def block(carry, ref_blk):
         def inner(c, r):
-            return _step(prog, mx, d0, p, c, plant.Reference(*r[:5], drive.t1_drive), r[5])
+            return _step(prog, mx, d0, p, c, plant.Reference(*r[:5], drive.t1_drive), *r[5:])
 
         carry, recs = jax.lax.scan(inner, carry, ref_blk)
         return carry, jax.tree_util.tree_map(lambda x: x[0], recs)

@@ -188,10 +188,12 @@ def test_rest_activation_script_writes_its_table(tmp_path):
 
 def test_reflex_boost_follows_the_seat_acceleration_in_closed_form():
     """A flexor P term held at kp e (constant pitch, ki = kd = 0) under a seat acceleration
-    pulse of height A from step n0 to n1, through a delay of D whole steps: the output is
-    kp e (1 + boost z), z = A^2 / (A^2 + a_half^2) from step n0 + D on, and after the pulse
-    (from step n1 + D) z decays as exp(-k dt / tau). With reflex_boost = 0 the outputs equal the
-    controller's without any acceleration, bit for bit."""
+    pulse of height A from step n0 to n1, through a delay of D whole steps: the boost's state
+    (``boost_series``) is z = A^2 / (A^2 + a_half^2) from step n0 + D on, and after the pulse
+    (from step n1 + D) it decays as exp(-k dt / tau); the output is kp e (1 + boost z). A delay
+    between whole steps reads the acceleration linearly interpolated, as the delay line reads
+    the angles. With reflex_boost = 0 the outputs equal the controller's without any boost,
+    bit for bit."""
     zero = rp.PID(0.0, 0.0, 0.0)
     kp, e, A, a_half, tau, boost, D = 2.0, 0.1, 30.0, 15.0, 0.05, 1.5, 7
     p = rp.default_params(flexor=rp.PID(kp, 0.0, 0.0), extensor=zero, roll=zero, yaw=zero,
@@ -202,25 +204,36 @@ def test_reflex_boost_follows_the_seat_acceleration_in_closed_form():
     acc[n0:n1] = A
     angles = jnp.asarray(np.stack([np.full(n, -e), np.zeros(n), np.zeros(n)], 1))
 
-    def run(p, acc):
+    def run(p, z):
         st = control.controller_init(D, angles[0])
 
         def step(st, x):
             st, out = control.controller_update(p, st, x[0], DT, x[1])
-            return st, (out[0], st.arousal)
+            return st, out[0]
 
-        _, (u, z) = jax.lax.scan(step, st, (angles, jnp.asarray(acc)))
-        return np.asarray(u), np.asarray(z)
+        _, u = jax.lax.scan(step, st, (angles, jnp.asarray(z)))
+        return np.asarray(u)
 
-    u, z = run(p, acc)
+    z = np.asarray(control.boost_series(p, jnp.asarray(acc), DT, D))
     k = np.arange(n)
     zc = np.where(k < n0 + D, 0.0, A**2 / (A**2 + a_half**2))
     after = k >= n1 + D
     zc[after] = zc[n1 + D - 1] * np.exp(-(k[after] - (n1 + D - 1)) * DT / tau)
     np.testing.assert_allclose(z, zc, rtol=1e-12, atol=1e-15)
+    u = run(p, z)
     np.testing.assert_allclose(u, np.clip(kp * e * (1 + boost * zc), 0, 1), rtol=1e-12)
     assert u[n0 + D + 5] > 1.5 * u[n0]  # the premise: the boost is seen
-    # boost 0: the acceleration changes nothing
+    # half a step more delay: the onset step reads the pulse's edge half-way
+    zh = np.asarray(control.boost_series(p._replace(delay=jnp.asarray((D + 0.5) * DT)),
+                                         jnp.asarray(acc), DT, D + 1))
+    share = (A / 2) ** 2 / ((A / 2) ** 2 + a_half**2)
+    np.testing.assert_allclose(zh[n0 + D], share, rtol=1e-12)
+    np.testing.assert_allclose(zh[n0 + D + 1], zc[n0 + D], rtol=1e-12)
+    # a delay beyond the line's history is clipped to it, as the angles' delay line does
+    zl = np.asarray(control.boost_series(p._replace(delay=jnp.asarray(1.0)), jnp.asarray(acc),
+                                         DT, D))
+    np.testing.assert_array_equal(zl, z)
+    # boost 0: the state changes nothing
     off = p._replace(reflex_boost=jnp.asarray(0.0))
-    np.testing.assert_array_equal(run(off, acc)[0], run(off, np.zeros(n))[0])
-    np.testing.assert_array_equal(run(off, acc)[0], np.full(n, kp * e))
+    np.testing.assert_array_equal(run(off, z), run(off, np.zeros(n)))
+    np.testing.assert_array_equal(run(off, z), np.full(n, kp * e))
