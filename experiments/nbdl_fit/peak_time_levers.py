@@ -2,7 +2,8 @@
 
 Three one-at-a-time grids on the first ``--runs`` calibration runs of each severity (8 g, 12 g;
 the 15 g runs are not read), each set's mean peak (deg), the mean time of the peak (ms after sled
-onset) and the mean ISO/TS 18571 of head pitch, against the same runs' measured means:
+onset), the pure extensors' activation at 80 and 120 ms and the mean ISO/TS 18571 of head
+pitch, against the same runs' measured means:
 
 * ``pid``: ``default_params()`` with the extensor PID scaled (kp x 0.5 / 1 / 2, ki x 0.3 / 1,
   kd x 1 / 4 / 12): the paper's controller, no delay;
@@ -43,6 +44,16 @@ GRIDS = ("pid", "boost", "chin")
 
 def _f(x) -> np.ndarray:
     return np.asarray(float(x))
+
+
+EXT_TIMES = (0.08, 0.12)  # s after sled onset: the rise and the middle of the flexion
+
+
+def extensors_at(run, times) -> np.ndarray:
+    """The pure extensors' group activation (``Outputs.activation[:, 1]``) at ``times`` (s
+    after sled onset) of one simulated run."""
+    t = np.asarray(run.out.t) + float(run.scenario.t[0])
+    return np.asarray([np.asarray(run.out.activation)[np.argmin(abs(t - x)), 1] for x in times])
 
 
 def grid(name: str, boost_fit: rp.RiderParams) -> dict[str, rp.RiderParams]:
@@ -92,13 +103,14 @@ def main(argv=None):
     scens = dynamics.impact_scenarios(model, sel, quick=True)[: len(sel)]
     boost_fit = rp.from_dict(json.loads(a.boost_fit.read_text())["params"])
     head = ["grid", "set"] + [f"{s} {q}" for s in SEVERITIES
-                              for q in ("peak (deg)", "peak time (ms)")] + ["ISO pitch"]
+                              for q in ("peak (deg)", "peak time (ms)",
+                                        "extensors at 80 / 120 ms")] + ["ISO pitch"]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     meas = {s: [m for m in sel if m.severity == s] for s in SEVERITIES}
     row = ["", "**volunteers (these runs)**"]
     for s in SEVERITIES:
         row += [f"{np.mean([m.head_pitch.max() for m in meas[s]]):.1f}",
-                f"{1e3 * np.mean([m.t[np.argmax(m.head_pitch)] for m in meas[s]]):.0f}"]
+                f"{1e3 * np.mean([m.t[np.argmax(m.head_pitch)] for m in meas[s]]):.0f}", ""]
     lines.append("| " + " | ".join(row + [""]) + " |")
     for g in a.grids.split(","):
         res, _ = dynamics.run_batch(model, scens, grid(g, boost_fit), record_every=1)
@@ -107,8 +119,11 @@ def main(argv=None):
             row = [g, label]
             for s in SEVERITIES:
                 mm = [x for x, r in zip(ms, sel, strict=True) if r.severity == s]
+                ext = np.mean([extensors_at(run, EXT_TIMES) for run, r in
+                               zip(rl, sel, strict=True) if r.severity == s], axis=0)
                 row += [f"{np.mean([x['peak_deg'] for x in mm]):.1f}",
-                        f"{1e3 * np.mean([x['peak_time_s'] for x in mm]):.0f}"]
+                        f"{1e3 * np.mean([x['peak_time_s'] for x in mm]):.0f}",
+                        " / ".join(f"{v:.2f}" for v in ext)]
             row.append(f"{np.mean([x['iso18571'] for x in ms]):.3f}")
             lines.append("| " + " | ".join(row) + " |")
             print(lines[-1], flush=True)
