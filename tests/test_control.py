@@ -237,3 +237,53 @@ def test_reflex_boost_follows_the_seat_acceleration_in_closed_form():
     off = p._replace(reflex_boost=jnp.asarray(0.0))
     np.testing.assert_array_equal(run(off, z), run(off, np.zeros(n)))
     np.testing.assert_array_equal(run(off, z), np.full(n, kp * e))
+
+
+def test_peak_time_levers_grids_hold_what_their_labels_say():
+    """experiments/nbdl_fit/peak_time_levers.py: every row's label is the set it runs (the
+    table is read by its labels): the PID grid scales default_params()' extensor gains by the
+    labelled factors and nothing else, the boost and chin grids change only their two or three
+    fields of the boost fit; and ``extensors_at`` reads the extensor group's column at the
+    sample nearest each time after onset."""
+    import re
+    import types
+
+    from _helpers import load_experiment
+
+    mod = load_experiment("nbdl_fit/peak_time_levers")
+    fit = rp.default_params(reflex_boost=9.44, boost_accel=50.0, chin_gap=0.0424,
+                            chin_stiffness=2.9e6)
+    base = rp.default_params()
+    fields = lambda p: {k: np.asarray(v) for k, v in rp.to_dict(p).items()}  # noqa: E731
+    pid = mod.grid("pid", fit)
+    assert len(pid) == 18
+    first = fields(pid["default_params()"])
+    assert all(np.array_equal(v, fields(base)[k]) for k, v in first.items())
+    for label, p in list(pid.items())[1:]:
+        kp, ki, kd = map(float, re.findall(r"x([\d.]+)", label))
+        np.testing.assert_allclose([p.extensor.kp, p.extensor.ki, p.extensor.kd],
+                                   [base.extensor.kp * kp, base.extensor.ki * ki,
+                                    base.extensor.kd * kd], rtol=1e-12)
+        same = {k for k in fields(p) if k != "extensor"}
+        assert all(np.array_equal(fields(p)[k], fields(base)[k]) for k in same), label
+    for label, p in mod.grid("boost", fit).items():
+        if label != "boost fit":
+            b, a = map(float, re.findall(r"[\d.]+", label))
+            assert (float(p.reflex_boost), float(p.boost_accel)) == (b, a)
+        changed = {k for k in fields(p) if not np.array_equal(fields(p)[k], fields(fit)[k])}
+        assert changed <= {"reflex_boost", "boost_accel"}, label
+    for label, p in mod.grid("chin", fit).items():
+        if label != "boost fit":
+            k, gap, b = map(float, re.fullmatch(
+                r"chin stiffness x([\d.]+), gap ([\d.]+) mm, boost ([\d.]+)", label).groups())
+            np.testing.assert_allclose([float(p.chin_stiffness), 1e3 * float(p.chin_gap),
+                                        float(p.reflex_boost)], [2.9e6 * k, gap, b], rtol=1e-3)
+        changed = {k for k in fields(p) if not np.array_equal(fields(p)[k], fields(fit)[k])}
+        assert changed <= {"chin_stiffness", "chin_gap", "reflex_boost"}, label
+    # extensors_at: scenario time -0.5 s at the first sample, 1 ms samples
+    act = np.zeros((1000, 5))
+    act[:, 1] = np.arange(1000)
+    run = types.SimpleNamespace(out=types.SimpleNamespace(t=np.arange(1000) * 1e-3,
+                                                          activation=act),
+                                scenario=types.SimpleNamespace(t=np.array([-0.5])))
+    np.testing.assert_array_equal(mod.extensors_at(run, (0.08, 0.12)), [580, 620])
