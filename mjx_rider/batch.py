@@ -172,7 +172,8 @@ def estimate_world_bytes(model: RiderModel, steps: int,
     """Rough device bytes of one world (one scenario, one parameter set).
 
     Recorded outputs (``steps // record_every`` samples) + the scan carry (qpos, qvel,
-    activation, delay line) + a few copies of ``mjx.Data`` as step temporaries. When
+    activation, delay line) + the reflex boost's series (one number a step,
+    ``control.boost_series``) + a few copies of ``mjx.Data`` as step temporaries. When
     differentiating, reverse mode keeps the carry and the step's residuals (~ one ``mjx.Data``)
     for every step (every recorded block with ``settings.checkpoint``).
     """
@@ -185,7 +186,7 @@ def estimate_world_bytes(model: RiderModel, steps: int,
     delay_len = int(np.ceil(settings.max_delay / model.dt)) + 2
     carry = mj.nq + mj.nv + model.nmus + 3 * delay_len + 16
     data = _data_floats(model)
-    floats = n_rec * rec_width + carry + 4 * data
+    floats = n_rec * rec_width + carry + steps + 4 * data
     if differentiate:
         kept = n_rec if settings.checkpoint else steps
         floats += kept * (carry + data)

@@ -134,8 +134,8 @@ def boost_series(p: RiderParams, accel: jax.Array, dt: float, delay_steps: int) 
     a2 = sensed**2
     share = a2 / (a2 + jnp.maximum(p.boost_accel, 1e-9) ** 2)
     decay = jnp.broadcast_to(jnp.exp(-dt / jnp.maximum(p.boost_release, dt)), share.shape)
-    # an associative scan, not a loop of T steps: on the GPU a while loop's iterations cost
-    # more than the whole series (benchmarks/results/gpu_2026-12-25.md)
+    # an associative scan, not a loop of T steps: a lax.scan of the same recursion gave back
+    # less of the in-loop form's cost on an H100 (benchmarks/results/gpu_2026-12-25.md, call 4)
     return jax.lax.associative_scan(_hold_release, (share, decay))[0]
 
 
