@@ -3,7 +3,8 @@ run, no persistent cache) and the median of 5 later runs, in one line, for A/B r
 trees in alternating processes (``benchmarks/results/cpu_simulate_boost_ab.md``):
 
     for r in 1 2 3 4; do
-      (cd .before/REV && JAX_PLATFORMS=cpu PYTHONPATH=$PWD python ../../benchmarks/sled_first_call.py A)
+      (cd .before/REV && JAX_PLATFORMS=cpu PYTHONPATH=$PWD \
+        python ../../benchmarks/sled_first_call.py A)
       JAX_PLATFORMS=cpu PYTHONPATH=$PWD python benchmarks/sled_first_call.py B
     done
 """
@@ -34,5 +35,5 @@ for _ in range(5):
     jax.block_until_ready(f(p, drive))
     runs.append(time.perf_counter() - t0)
 label = sys.argv[1] if len(sys.argv) > 1 else ""
-print(f"{label}: first call {first:.2f} s, run median {np.median(runs):.3f} s ({scen.steps} steps), "
-      f"runs {[round(t, 3) for t in runs]}, {jax.default_backend()}")
+print(f"{label}: first call {first:.2f} s, run median {np.median(runs):.3f} s "
+      f"({scen.steps} steps), runs {[round(t, 3) for t in runs]}, {jax.default_backend()}")
