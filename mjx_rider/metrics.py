@@ -366,6 +366,18 @@ def tracking_rms(out, measured, mask=None, smooth: bool = False) -> jax.Array:
     return jnp.sqrt(ms + EPS_DEG**2) if smooth else jnp.sqrt(ms)
 
 
+def _soft_magnitude(x, T: float) -> jax.Array:
+    """``|x| / T`` smoothed as ``sqrt(x^2 + T^2) / T``: the peak surrogates' argument."""
+    return jnp.sqrt(x**2 + T**2) / T
+
+
+def _rms_over_channels(err, ch, smooth: bool) -> jax.Array:
+    """RMS of the per-channel errors ``err`` (2,) over the measured channels ``ch``; ``smooth``:
+    with the ``EPS_DEG`` floor inside the root (a finite gradient at 0)."""
+    ms = jnp.sum(ch * err**2) / jnp.maximum(jnp.sum(ch), 1.0)
+    return jnp.sqrt(ms + EPS_DEG**2) if smooth else jnp.sqrt(ms)
+
+
 def tracking_peak(out, measured, mask=None, temperature: float | None = None) -> jax.Array:
     """Peak error (deg): RMS over the measured channels of ``peak(computed) - peak(measured)``,
     the peak being the largest magnitude over the reference's samples (for a frontal sled run,
@@ -381,9 +393,8 @@ def tracking_peak(out, measured, mask=None, temperature: float | None = None) ->
         peak_comp = jnp.max(jnp.abs(comp), axis=0)
     else:
         T = float(temperature)
-        peak_comp = T * jax.nn.logsumexp(jnp.sqrt(comp**2 + T**2) / T, axis=0)
-    ms = jnp.sum(ch * (peak_comp - peak_meas) ** 2) / jnp.maximum(jnp.sum(ch), 1.0)
-    return jnp.sqrt(ms + EPS_DEG**2) if temperature is not None else jnp.sqrt(ms)
+        peak_comp = T * jax.nn.logsumexp(_soft_magnitude(comp, T), axis=0)
+    return _rms_over_channels(peak_comp - peak_meas, ch, temperature is not None)
 
 
 def peak_index(x) -> jax.Array:
@@ -413,11 +424,9 @@ def tracking_peak_time(out, measured, mask=None, temperature: float | None = Non
         t_comp = t[peak_index(comp)]
     else:
         T = float(temperature)
-        w = jax.nn.softmax(jnp.sqrt(comp**2 + T**2) / T, axis=0)  # (L, 2)
+        w = jax.nn.softmax(_soft_magnitude(comp, T), axis=0)  # (L, 2)
         t_comp = jnp.sum(w * t[:, None], axis=0)
-    err_ms = 1e3 * (t_comp - t_meas)
-    ms = jnp.sum(ch * err_ms**2) / jnp.maximum(jnp.sum(ch), 1.0)
-    return jnp.sqrt(ms + EPS_DEG**2) if temperature is not None else jnp.sqrt(ms)
+    return _rms_over_channels(1e3 * (t_comp - t_meas), ch, temperature is not None)
 
 
 def _at_onset(x, measured) -> jax.Array:
