@@ -14,6 +14,7 @@ pitch, against the same runs' measured means:
   42.4 (as fitted) / 50 / 60 mm, and ``reflex_boost`` 9.44 / 25.
 
     python experiments/nbdl_fit/peak_time_levers.py [--grids pid,boost,chin] [--runs 3]
+        [--nbdl experiments/data/nbdl]
         [--model FILE.xml] [--out DIR]   (CPU, float32, ~1 min per grid on 2 cores)
 
 ``--model``: another MJCF (e.g. the lower pitch hinge at T1 of ``neck_structure_whatif.py
@@ -89,7 +90,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--grids", default=",".join(GRIDS))
     ap.add_argument("--runs", type=int, default=3, help="calibration runs per severity")
-    ap.add_argument("--nbdl", type=Path, default=Path("../shared/data/nbdl"))
+    ap.add_argument("--nbdl", type=Path, default=Path("experiments/data/nbdl"))
     ap.add_argument("--model", default="rider")
     ap.add_argument("--boost-fit", type=Path, default=BOOST_FIT)
     ap.add_argument("--out", type=Path)
