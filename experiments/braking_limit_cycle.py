@@ -111,12 +111,10 @@ def main(argv=None) -> int:
     ap.add_argument("--out", type=Path, help="also write the table here (markdown)")
     a = ap.parse_args(argv)
     model = M.load()
-    given = {}
-    for item in a.params:
-        label, _, path = item.partition("=")
-        if not path:
-            ap.error(f"--params: expected LABEL=FILE, got {item!r}")
-        given[label] = rp.load(path)
+    try:
+        given = rp.load_named(a.params)
+    except rp.InputError as e:
+        ap.error(str(e))
     if not given:
         given = {"default_params()": rp.default_params()}
     first = next(iter(given))

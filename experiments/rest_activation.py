@@ -9,6 +9,10 @@ fitted nor adopted: ``feedback = 0`` (the reflex off: where the passive neck and
 baseline co-contraction put the head) and ``antiwindup = 0`` (the PIDs' back-calculation off).
 
     python experiments/rest_activation.py [--duration 6] [--out table.md]
+        [--model FILE.xml] [--params LABEL=result.json ...]
+
+``--params`` replaces the built-in sets by the named ones (a fit's or tune's ``result.json``);
+``--model`` runs another MJCF (e.g. ``neck_structure_whatif.py --write-model``'s lower hinge).
 
 Float64 on the CPU, 1 ms records, one world at a time.
 """
@@ -16,7 +20,6 @@ Float64 on the CPU, 1 ms records, one world at a time.
 from __future__ import annotations
 
 import argparse
-import json
 import time
 from pathlib import Path
 
@@ -54,14 +57,17 @@ SETS = {  # label -> the folder of a fit's or tune's result.json (None: default_
 WINDOWS = ((0.5, 1.0), (2.5, 3.0))  # s, besides the last 0.5 s
 
 
-def load_sets() -> dict:
+def load_sets(named: list[str] | None = None) -> dict:
+    """The built-in ``SETS``, or the ``LABEL=FILE`` pairs of ``named`` (``rp.load_named``)."""
+    if named:
+        return rp.load_named(named)
     out = {}
     for label, folder in SETS.items():
         path = None if folder is None else folder / "result.json"
         if path is None:
             out[label] = rp.default_params()
         elif path.exists():
-            out[label] = rp.from_dict(json.loads(path.read_text())["params"], source=str(path))
+            out[label] = rp.load(path)
     return out
 
 
@@ -110,15 +116,21 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--duration", type=float, default=6.0, help="seconds at rest (>= 1)")
     ap.add_argument("--out", type=Path, default=None, help="write the table here (Markdown)")
+    ap.add_argument("--model", default=None, help="an MJCF file instead of the shipped rider")
+    ap.add_argument("--params", nargs="+", default=None, metavar="LABEL=FILE",
+                    help="the sets to run instead of the built-in ones")
     a = ap.parse_args(argv)
     if not a.duration >= 1.0:
         ap.error(f"--duration {a.duration:g}: must be at least 1 s")
     t0 = time.perf_counter()
-    model = load()
-    rows = rest_rows(model, load_sets(), a.duration)
+    sets = load_sets(a.params)
+    model = load(a.model) if a.model else load()
+    rows = rest_rows(model, sets, a.duration)
+    extra = (f" --model {a.model}" if a.model else "") + (
+        " --params " + " ".join(a.params) if a.params else "")
     text = (f"Rest activation, {a.duration:g} s standstill, float64 CPU, "
             f"{time.perf_counter() - t0:.0f} s (`python experiments/rest_activation.py "
-            f"--duration {a.duration:g}`)\n\n" + table(rows) + "\n")
+            f"--duration {a.duration:g}{extra}`)\n\n" + table(rows) + "\n")
     print(text)
     if a.out:
         a.out.parent.mkdir(parents=True, exist_ok=True)

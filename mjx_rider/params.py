@@ -512,3 +512,20 @@ def load(path: str | Path) -> RiderParams:
     if "params" in d and isinstance(d["params"], dict):  # a result file of `tune`/`fit`
         d = d["params"]
     return from_dict(d, source=str(path))
+
+
+def load_named(items: Iterable[str], option: str = "--params") -> dict[str, RiderParams]:
+    """``LABEL=FILE`` pairs (the scripts' ``--params`` arguments) as ``{label: parameters}``, in
+    order. ``FILE`` is a parameter JSON or a ``tune``/``fit`` result (``load``), or ``default``
+    for ``default_params()``. A pair without a label or a file raises ``InputError`` naming
+    ``option`` and the pair; a file that cannot be read raises ``load``'s error naming it."""
+    out = {}
+    for item in items:
+        label, sep, file = item.partition("=")
+        if not (sep and label and file):
+            raise InputError(
+                f"{option} {item!r}: expected LABEL=FILE (FILE a parameter JSON, a fit's or "
+                "tune's result.json, or 'default')"
+            )
+        out[label] = default_params() if file == "default" else load(file)
+    return out

@@ -1,6 +1,8 @@
 """mjx_rider.control on its own (no MuJoCo): the derivative filter against SciPy's lfilter of
 its transfer function, and the delay line's interpolation artefact that the filter removes."""
 
+import json
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -184,6 +186,31 @@ def test_rest_activation_script_writes_its_table(tmp_path):
     held = {r[0].lstrip("| "): float(r[3]) for r in body if r[1] == "as fitted"}
     assert all(abs(off[k] - held[k]) > 1.0 for k in off), (off, held)
     assert all(r[2] == "ok" for r in body)
+
+
+def test_rest_activation_named_sets_load_the_files_they_name(tmp_path):
+    """``rest_activation.py --params LABEL=FILE`` (``rp.load_named``): each label carries the
+    parameters of its file (a bare params JSON, a result.json with a ``params`` entry, or
+    ``default``); a pair without a label, without ``=`` or naming a missing file raises an
+    error that names the argument or the file."""
+    from _helpers import load_experiment
+
+    mod = load_experiment("rest_activation")
+    a = rp.default_params()
+    b = a._replace(delay=np.asarray(0.031), cocontraction=np.asarray(a.cocontraction) * 0.5)
+    rp.save(tmp_path / "a.json", a)
+    (tmp_path / "b.json").write_text(json.dumps({"method": "cmaes", "params": rp.to_dict(b)}))
+    sets = mod.load_sets(
+        [f"first={tmp_path / 'b.json'}", f"second={tmp_path / 'a.json'}", "third=default"]
+    )
+    assert list(sets) == ["first", "second", "third"]
+    for want, got in ((b, sets["first"]), (a, sets["second"]), (a, sets["third"])):
+        for x, y in zip(jax.tree.leaves(want), jax.tree.leaves(got), strict=True):
+            np.testing.assert_allclose(np.asarray(y), np.asarray(x), rtol=1e-12)
+    for bad, names in ((str(tmp_path / "a.json"), "--params"), ("=default", "--params"),
+                       (f"x={tmp_path / 'missing.json'}", "missing.json")):
+        with pytest.raises(rp.InputError, match=names):
+            mod.load_sets([bad])
 
 
 def test_reflex_boost_follows_the_seat_acceleration_in_closed_form():

@@ -65,9 +65,7 @@ def main(argv=None):
         "| least chin height (mm) |",
         "|---|---|---|---|---|---|---|---|",
     ]
-    for spec in a.params:
-        name, _, file = spec.partition("=")
-        p = rp.default_params() if file == "default" else rp.load(file)
+    for name, p in rp.load_named(a.params).items():
         own = float(p.chin_stiffness) > 0
         for contact in ("own", "off") if own else ("none",):
             q = p if contact == "own" else p._replace(chin_stiffness=jnp.asarray(0.0))

@@ -192,12 +192,7 @@ def main(argv=None):
     vol = volunteer_series(runs)
     sets = {"default_params()": rp.default_params(), "passive_params()": rp.passive_params()}
     if a.params:
-        sets = {}
-        for item in a.params:
-            label, sep, path = item.partition("=")
-            if not sep:
-                raise SystemExit(f"--params {item!r}: expected LABEL=FILE.json")
-            sets[label] = rp.load(path)
+        sets = rp.load_named(a.params)
     mod = model_series(model, runs, sets)
     lines = ["| set | severity | " + " | ".join(f"{t} ms" for t in TIMES_MS) + " |",
              "|---|---|" + "---|" * len(TIMES_MS)]

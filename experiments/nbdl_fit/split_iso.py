@@ -19,13 +19,24 @@ from pathlib import Path
 import numpy as np
 
 
+def _entry(path: Path, *keys: str, what: str):
+    """``path``'s JSON at ``keys``, or a clear stop when the file is not ``what``."""
+    d = json.loads(path.read_text())
+    for k in keys:
+        if not isinstance(d, dict) or k not in d:
+            raise SystemExit(f"{path}: no {'.'.join(keys)} entry: not {what} (the arguments are "
+                             "FIT_RESULT.json, then VALIDATION.json ...)")
+        d = d[k]
+    return d
+
+
 def roles(fit_result: Path) -> dict[str, str]:
-    trials = json.loads(fit_result.read_text())["trials"]
+    trials = _entry(fit_result, "trials", what="a mjx-rider fit result")
     return {t["name"]: t["role"] for t in trials}
 
 
 def split(validation: Path, role_of: dict[str, str]) -> list[dict]:
-    nbdl = json.loads(validation.read_text())["details"]["nbdl"]
+    nbdl = _entry(validation, "details", "nbdl", what="a mjx-rider validate validation.json")
     runs = {k.rsplit(" ", 1)[0]: v for k, v in nbdl.items() if k.endswith(" default")}
     unknown = sorted(set(runs) - set(role_of))
     if unknown:
