@@ -32,7 +32,7 @@ of pitch, the flexion peak) as ``rise_rate.py`` measures it, and when the head c
 has moved 20 / 50 mm forward of T1 with the head's pitch at that moment, as
 ``head_translation.py`` measures it.
 
-    python experiments/nbdl_fit/neck_structure_whatif.py [--out table.md]
+    python experiments/nbdl_fit/neck_structure_whatif.py [--out table.md] [--params LABEL=FILE ...]
 
 Float64 on the CPU; the 8 g and 12 g calibration runs (the 15 g runs are not read).
 """
@@ -157,11 +157,14 @@ def v4_probe(runs, dts) -> list[str]:
     return out_lines
 
 
-def rows(label, model, runs, shear_q):
+def rows(label, model, runs, shear_q, sets=None):
+    """Table lines of each parameter set (default: ``default_params()`` and
+    ``passive_params()``) on ``model``."""
+    sets = sets or {"default_params()": rp.default_params(),
+                    "passive_params()": rp.passive_params()}
     chin_contact.contact = _contact_on_hinges if shear_q is not None else _CONTACT
     try:
-        mod = ht.model_series(model, runs, {"default_params()": rp.default_params(),
-                                            "passive_params()": rp.passive_params()})
+        mod = ht.model_series(model, runs, sets)
     finally:
         chin_contact.contact = _CONTACT
     out = []
@@ -187,6 +190,9 @@ def main(argv=None):
     ap.add_argument("--write-model", type=Path, metavar="DIR",
                     help="only write the --lower variants' MJCF (+ meta) into DIR, for "
                          "`FIT_MODEL=DIR/lower_<dz>.xml bash run.sh ...`")
+    ap.add_argument("--params", nargs="+", metavar="LABEL=FILE",
+                    help="parameter sets instead of default_params() and passive_params() "
+                         "(a params JSON, a fit's or tune's result.json, or 'default')")
     ap.add_argument("--chain", choices=["v4_c1yaw"], help="only the 9-dof chain's probe")
     ap.add_argument("--dt", default="0.001,0.00025", help="time steps of the --chain probe (s)")
     a = ap.parse_args(argv)
@@ -207,6 +213,7 @@ def main(argv=None):
             a.out.parent.mkdir(parents=True, exist_ok=True)
             a.out.write_text(table + "\n")
         return
+    sets = rp.load_named(a.params) if a.params else None
     base = load("rider")
     runs = dynamics.nbdl_runs(a.nbdl, base.dt)
     if any("15g" in r.name for r in runs):
@@ -220,14 +227,14 @@ def main(argv=None):
         lines.append((sev, f"| - | volunteers (NBDL) | {sev} | {1e3 * f[0]:.0f} | "
                       f"{1e3 * f[1]:.0f} | {1e3 * f[5]:.0f} | {f[6]:.1f} | "
                       + " | ".join(f"{1e3 * t:.0f} | {p:.1f}" for t, p in reach) + " |"))
-    lines += rows("none (rider.xml)", base, runs, None)
+    lines += rows("none (rider.xml)", base, runs, None, sets)
     with tempfile.TemporaryDirectory() as tmp:
         for k in (float(x) for x in a.shear.split(",") if x):
             m, label, q = shear_model(Path(tmp), k, a.zeta)
-            lines += rows(label, m, runs, q)
+            lines += rows(label, m, runs, q, sets)
         for dz in (float(x) for x in a.lower.split(",") if x):
             m, label, q = lower_hinge_model(Path(tmp), dz)
-            lines += rows(label, m, runs, q)
+            lines += rows(label, m, runs, q, sets)
     head = ("| structure | set | severity | t 10 deg (ms) | t 30 deg (ms) | peak time (ms) "
             "| peak (deg) | x 20 mm at (ms) | pitch then (deg) | x 50 mm at (ms) "
             "| pitch then (deg) |")
