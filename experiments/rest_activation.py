@@ -20,6 +20,7 @@ Float64 on the CPU, 1 ms records, one world at a time.
 from __future__ import annotations
 
 import argparse
+import shlex
 import time
 from pathlib import Path
 
@@ -126,8 +127,8 @@ def main(argv=None) -> int:
     sets = load_sets(a.params)
     model = load(a.model) if a.model else load()
     rows = rest_rows(model, sets, a.duration)
-    extra = (f" --model {a.model}" if a.model else "") + (
-        " --params " + " ".join(a.params) if a.params else "")
+    extra = (f" --model {shlex.quote(a.model)}" if a.model else "") + (
+        " --params " + " ".join(map(shlex.quote, a.params)) if a.params else "")
     text = (f"Rest activation, {a.duration:g} s standstill, float64 CPU, "
             f"{time.perf_counter() - t0:.0f} s (`python experiments/rest_activation.py "
             f"--duration {a.duration:g}{extra}`)\n\n" + table(rows) + "\n")
