@@ -20,6 +20,11 @@ calibrated passive curves, strengths and contact as they are):
   to first order (``models/README.md``); HYOID's coupling turns all those levels the same way,
   so it has no S-curve of its own below C2.
 
+* ``head COM`` (``--head-com``, none by default): the head's centre of mass moved along the
+  head frame's z (down for negative values), alone and with each lower hinge: a lever of the
+  deceleration's flexing moment about the hinges (the shipped centre of mass, HYOID's skull
+  scaled, sits 66 mm above and 17 mm in front of the upper pitch hinge).
+
 * ``--chain v4_c1yaw`` (separately): the 9-dof chain of ``models/build_rider.CHAINS``, with two
   lower bodies (C7..C5 and C4..C2) that can bend against each other, each lower curve of
   ``calibrated.json`` split in series between them (half the angle at the same moment: k0,
@@ -33,6 +38,7 @@ has moved 20 / 50 mm forward of T1 with the head's pitch at that moment, as
 ``head_translation.py`` measures it.
 
     python experiments/nbdl_fit/neck_structure_whatif.py [--out table.md] [--params LABEL=FILE ...]
+        [--shear 1e3,10e3,100e3] [--lower=-0.022,-0.044] [--head-com=-0.02,-0.035]
 
 Float64 on the CPU; the 8 g and 12 g calibration runs (the 15 g runs are not read).
 """
@@ -66,6 +72,8 @@ from mjx_rider.validation import dynamics  # noqa: E402
 HEAD_MASS = 4.5  # kg (models/README.md); for the damping ratio of the shear mode
 LOWER = '<joint name="neck_pitch" type="hinge" axis="0 1 0" pos="0 0 0"/>'
 UPPER = '<joint name="head_pitch"'
+HEAD_COM_Z = 0.0651738  # m, the head's inertial pos z in rider.xml's head frame
+HEAD_COM = f'<inertial pos="0.0168152 0 {HEAD_COM_Z}"'
 _CONTACT = chin_contact.contact
 
 
@@ -77,13 +85,17 @@ def _contact_on_hinges(mj, dofs):
     return c._replace(joints=np.array([mj.joint(n).id for n in dofs]))
 
 
-def _edited(folder: Path, tag: str, old: str, new: str):
+def _edited(folder: Path, tag: str, old: str, new: str, more=()):
+    """A copy of ``rider.xml`` (and its meta) with ``old`` replaced by ``new`` (and each
+    ``(old, new)`` of ``more``), each found exactly once."""
     src = models_dir() / "rider.xml"
     xml = src.read_text()
-    if xml.count(old) != 1:
-        raise SystemExit(f"{src}: expected {old!r} once (regenerated model?)")
+    for o, n in ((old, new), *more):
+        if xml.count(o) != 1:
+            raise SystemExit(f"{src}: expected {o!r} once (regenerated model?)")
+        xml = xml.replace(o, n, 1)
     out = folder / f"{tag}.xml"
-    out.write_text(xml.replace(old, new, 1))
+    out.write_text(xml)
     shutil.copy(src.with_name("rider_meta.json"), folder / f"{tag}_meta.json")
     return load(str(out))
 
@@ -99,6 +111,18 @@ def shear_model(folder: Path, stiffness: float, zeta: float):
 def lower_hinge_model(folder: Path, dz: float):
     new = LOWER.replace('pos="0 0 0"', f'pos="0 0 {dz:.6g}"')
     return _edited(folder, f"lower_{dz:g}", LOWER, new), f"lower hinge {1e3 * dz:+.0f} mm", None
+
+
+def head_com_model(folder: Path, dz: float, lower: float | None = None):
+    """The head's centre of mass ``dz`` (m) along the head frame's z, with the lower pitch hinge
+    moved by ``lower`` (m) too if given."""
+    edits = [(HEAD_COM, HEAD_COM.replace(f'{HEAD_COM_Z}"', f'{HEAD_COM_Z + dz:.7g}"'))]
+    label = f"head COM {1e3 * dz:+.0f} mm"
+    if lower is not None:
+        edits.append((LOWER, LOWER.replace('pos="0 0 0"', f'pos="0 0 {lower:.6g}"')))
+        label += f", lower hinge {1e3 * lower:+.0f} mm"
+    tag = f"com_{dz:g}" + ("" if lower is None else f"_lower_{lower:g}")
+    return _edited(folder, tag, *edits[0], more=edits[1:]), label, None
 
 
 def v4_model(folder: Path, dt: float):
@@ -190,6 +214,9 @@ def main(argv=None):
     ap.add_argument("--write-model", type=Path, metavar="DIR",
                     help="only write the --lower variants' MJCF (+ meta) into DIR, for "
                          "`FIT_MODEL=DIR/lower_<dz>.xml bash run.sh ...`")
+    ap.add_argument("--head-com", default="",
+                    help="shifts of the head's centre of mass along the head frame's z (m), "
+                         "each alone and with each --lower hinge")
     ap.add_argument("--params", nargs="+", metavar="LABEL=FILE",
                     help="parameter sets instead of default_params() and passive_params() "
                          "(a params JSON, a fit's or tune's result.json, or 'default')")
@@ -232,9 +259,14 @@ def main(argv=None):
         for k in (float(x) for x in a.shear.split(",") if x):
             m, label, q = shear_model(Path(tmp), k, a.zeta)
             lines += rows(label, m, runs, q, sets)
-        for dz in (float(x) for x in a.lower.split(",") if x):
+        lowers = [float(x) for x in a.lower.split(",") if x]
+        for dz in lowers:
             m, label, q = lower_hinge_model(Path(tmp), dz)
             lines += rows(label, m, runs, q, sets)
+        for dc in (float(x) for x in a.head_com.split(",") if x):
+            for low in (None, *lowers):
+                m, label, q = head_com_model(Path(tmp), dc, low)
+                lines += rows(label, m, runs, q, sets)
     head = ("| structure | set | severity | t 10 deg (ms) | t 30 deg (ms) | peak time (ms) "
             "| peak (deg) | x 20 mm at (ms) | pitch then (deg) | x 50 mm at (ms) "
             "| pitch then (deg) |")
