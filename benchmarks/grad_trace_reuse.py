@@ -33,8 +33,7 @@ import numpy as np
 
 from mjx_rider import model as M
 from mjx_rider import scenarios as sc
-from tuning.evaluate import DEFAULT_PENALTY, _core, grad_program
-from tuning.gradient import value_and_grad
+from tuning.evaluate import DEFAULT_PENALTY, _core, batched_grad, grad_program
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_throughput import tracking_problem  # the gradient row's problem, shared
@@ -76,12 +75,7 @@ def main(argv=None) -> int:
         outs = jax.extend.core.jaxpr_as_fun(closed)(*jax.tree.leaves((z, d, r)))
         return jax.tree.unflatten(out_tree, outs)
 
-    vg = jax.vmap(value_and_grad(core2, a.autodiff, has_aux=True), in_axes=(0, None, None))
-
-    def flat2(z, *lv):
-        (value, aux), grad = vg(z, *jax.tree.unflatten(in_tree, lv))
-        return value, grad, aux.value, aux.per_scenario, aux.status
-
+    flat2 = batched_grad(core2, in_tree, a.autodiff)  # the evaluator's wrapper, on core2
     loss = lambda z: core2(z, d, r)[0]  # noqa: E731
     t0 = np.zeros_like(np.asarray(zs[0]))
     t0[0] = 1.0

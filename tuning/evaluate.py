@@ -293,6 +293,20 @@ def _grad_shardings(devices, n_leaves: int):
     return len(devs), ((sets,) + (rep,) * n_leaves, (sets,) * 5)
 
 
+def batched_grad(core, tree, autodiff: str = "reverse"):
+    """``flat(z_batch, *leaves) -> (values, grads, aux.value, aux.per_scenario, aux.status)``:
+    ``value_and_grad`` of one set's ``core(z, drives, references) -> (value, SingleAux)``
+    (:func:`_core`) vmapped over the sets, the drives and references passed as the flat leaves
+    of ``tree``."""
+    vg = jax.vmap(value_and_grad(core, autodiff, has_aux=True), in_axes=(0, None, None))
+
+    def flat(z, *leaves):
+        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
+        return value, grad, aux.value, aux.per_scenario, aux.status
+
+    return flat
+
+
 def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str = "reverse"):
     """``(flat, forward, leaves)``: the batched gradient program of
     :func:`_value_and_grad_batch`, before any caching or sharding. ``flat(z_batch, *leaves) ->
@@ -301,12 +315,8 @@ def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str 
     (:mod:`mjx_rider.aot`); ``leaves`` are the drives' and references' arrays
     (``benchmarks/grad_trace_split.py`` times this program's stages apart)."""
     core = _core(spec, batch, objective, w, penalty, True)
-    vg = jax.vmap(value_and_grad(core, autodiff, has_aux=True), in_axes=(0, None, None))
     leaves, tree = jax.tree.flatten((batch.drives, refs))
-
-    def flat(z, *leaves):
-        (value, aux), grad = vg(z, *jax.tree.unflatten(tree, leaves))
-        return value, grad, aux.value, aux.per_scenario, aux.status
+    flat = batched_grad(core, tree, autodiff)
 
     def forward(z, *leaves):
         return jax.vmap(core, in_axes=(0, None, None))(z, *jax.tree.unflatten(tree, leaves))
