@@ -102,7 +102,7 @@ def main(argv=None):
     if not sel:
         raise SystemExit(f"--nbdl {a.nbdl}: no NBDL 8 g / 12 g runs there")
     scens = dynamics.impact_scenarios(model, sel, quick=True)[: len(sel)]
-    boost_fit = rp.from_dict(json.loads(a.boost_fit.read_text())["params"])
+    boost_fit = rp.load(a.boost_fit)
     head = ["grid", "set"] + [f"{s} {q}" for s in SEVERITIES
                               for q in ("peak (deg)", "peak time (ms)",
                                         "extensors at 80 / 120 ms")] + ["ISO pitch"]
