@@ -21,7 +21,8 @@ calibrated passive curves, strengths and contact as they are):
   so it has no S-curve of its own below C2.
 
 * ``head COM`` (``--head-com``, none by default): the head's centre of mass moved along the
-  head frame's z (down for negative values), alone and with each lower hinge: a lever of the
+  head frame's z (down for negative values; ``DX:DZ`` moves it forward by DX too), alone and
+  with each lower hinge: a lever of the
   deceleration's flexing moment about the hinges (the shipped centre of mass, HYOID's skull
   scaled, sits 66 mm above and 17 mm in front of the upper pitch hinge).
 
@@ -72,8 +73,9 @@ from mjx_rider.validation import dynamics  # noqa: E402
 HEAD_MASS = 4.5  # kg (models/README.md); for the damping ratio of the shear mode
 LOWER = '<joint name="neck_pitch" type="hinge" axis="0 1 0" pos="0 0 0"/>'
 UPPER = '<joint name="head_pitch"'
-HEAD_COM_Z = 0.0651738  # m, the head's inertial pos z in rider.xml's head frame
-HEAD_COM = f'<inertial pos="0.0168152 0 {HEAD_COM_Z}"'
+HEAD_COM_X = 0.0168152  # m, the head's inertial pos x in rider.xml's head frame
+HEAD_COM_Z = 0.0651738  # m, and its z
+HEAD_COM = f'<inertial pos="{HEAD_COM_X} 0 {HEAD_COM_Z}"'
 _CONTACT = chin_contact.contact
 
 
@@ -113,16 +115,34 @@ def lower_hinge_model(folder: Path, dz: float):
     return _edited(folder, f"lower_{dz:g}", LOWER, new), f"lower hinge {1e3 * dz:+.0f} mm", None
 
 
-def head_com_model(folder: Path, dz: float, lower: float | None = None):
-    """The head's centre of mass ``dz`` (m) along the head frame's z, with the lower pitch hinge
-    moved by ``lower`` (m) too if given."""
-    edits = [(HEAD_COM, HEAD_COM.replace(f'{HEAD_COM_Z}"', f'{HEAD_COM_Z + dz:.7g}"'))]
-    label = f"head COM {1e3 * dz:+.0f} mm"
+def head_com_model(folder: Path, dz: float, lower: float | None = None, dx: float = 0.0):
+    """The head's centre of mass ``dz`` (m) along the head frame's z and ``dx`` along its x
+    (forward), with the lower pitch hinge moved by ``lower`` (m) too if given."""
+    new = HEAD_COM.replace(f'{HEAD_COM_X} 0 {HEAD_COM_Z}"',
+                           f'{HEAD_COM_X + dx:.7g} 0 {HEAD_COM_Z + dz:.7g}"')
+    edits = [(HEAD_COM, new)]
+    label = f"head COM {1e3 * dz:+.0f} mm" if dx == 0 else \
+        f"head COM {1e3 * dx:+.1f} mm forward, {1e3 * dz:+.1f} mm up"
     if lower is not None:
         edits.append((LOWER, LOWER.replace('pos="0 0 0"', f'pos="0 0 {lower:.6g}"')))
         label += f", lower hinge {1e3 * lower:+.0f} mm"
-    tag = f"com_{dz:g}" + ("" if lower is None else f"_lower_{lower:g}")
+    tag = (f"com_{dz:g}" if dx == 0 else f"com_{dx:g}_{dz:g}") + \
+        ("" if lower is None else f"_lower_{lower:g}")
     return _edited(folder, tag, *edits[0], more=edits[1:]), label, None
+
+
+def _com_shifts(text: str) -> list[tuple[float, float]]:
+    """``--head-com`` entries, ``DZ`` or ``DX:DZ`` (m), comma-separated, as (dx, dz)."""
+    out = []
+    for item in (x for x in text.split(",") if x):
+        try:
+            vals = [float(v) for v in item.split(":")]
+        except ValueError:
+            vals = []
+        if len(vals) not in (1, 2):
+            raise SystemExit(f"--head-com: {item!r} is not DZ or DX:DZ (metres)")
+        out.append((0.0, vals[0]) if len(vals) == 1 else (vals[0], vals[1]))
+    return out
 
 
 def v4_model(folder: Path, dt: float):
@@ -212,11 +232,13 @@ def main(argv=None):
     ap.add_argument("--lower", default="-0.022,-0.044",
                     help="shifts of neck_pitch's axis along the neck body's z (m)")
     ap.add_argument("--write-model", type=Path, metavar="DIR",
-                    help="only write the --lower variants' MJCF (+ meta) into DIR, for "
+                    help="only write the --lower and --head-com variants' MJCF (+ meta), "
+                         "each alone, into DIR, for "
                          "`FIT_MODEL=DIR/lower_<dz>.xml bash run.sh ...`")
     ap.add_argument("--head-com", default="",
-                    help="shifts of the head's centre of mass along the head frame's z (m), "
-                         "each alone and with each --lower hinge")
+                    help="shifts of the head's centre of mass, each DZ (along the head "
+                         "frame's z) or DX:DZ (x forward too), metres, comma-separated; each "
+                         "alone and with each --lower hinge")
     ap.add_argument("--params", nargs="+", metavar="LABEL=FILE",
                     help="parameter sets instead of default_params() and passive_params() "
                          "(a params JSON, a fit's or tune's result.json, or 'default')")
@@ -228,6 +250,9 @@ def main(argv=None):
         a.write_model.mkdir(parents=True, exist_ok=True)
         for dz in (float(x) for x in a.lower.split(",") if x):
             m, label, _ = lower_hinge_model(a.write_model, dz)
+            print(f"{m.path} ({label})")
+        for dx, dz in _com_shifts(a.head_com):
+            m, label, _ = head_com_model(a.write_model, dz, None, dx)
             print(f"{m.path} ({label})")
         return
     if a.chain:
@@ -263,9 +288,9 @@ def main(argv=None):
         for dz in lowers:
             m, label, q = lower_hinge_model(Path(tmp), dz)
             lines += rows(label, m, runs, q, sets)
-        for dc in (float(x) for x in a.head_com.split(",") if x):
+        for dx, dc in _com_shifts(a.head_com):
             for low in (None, *lowers):
-                m, label, q = head_com_model(Path(tmp), dc, low)
+                m, label, q = head_com_model(Path(tmp), dc, low, dx)
                 lines += rows(label, m, runs, q, sets)
     head = ("| structure | set | severity | t 10 deg (ms) | t 30 deg (ms) | peak time (ms) "
             "| peak (deg) | x 20 mm at (ms) | pitch then (deg) | x 50 mm at (ms) "
