@@ -15,6 +15,10 @@ tuned with:
   kept.
 
 The PID gains are then free in ``mjx-rider tune --spec pid --base OUT.json``.
+
+``--roll SET`` (a params JSON, a fit's or tune's result.json, or ``default``) takes the roll PID
+from SET instead of the fit: for a tune of the two pitch PIDs alone
+(``spec_tune_pitch.json``, ``run.sh tune-paper-pitch``), the roll loop as it was tuned before.
 """
 
 from __future__ import annotations
@@ -30,13 +34,15 @@ from mjx_rider import params as rp
 VARIANTS = ("paper", "recruit", "physio")
 
 
-def controller(fitted: rp.RiderParams, variant: str) -> rp.RiderParams:
-    """``fitted`` with the controller of ``variant`` (module docstring)."""
+def controller(fitted: rp.RiderParams, variant: str, roll=None) -> rp.RiderParams:
+    """``fitted`` with the controller of ``variant`` (module docstring); ``roll``: a PID that
+    replaces the fit's roll PID."""
     if variant not in VARIANTS:
         raise ValueError(f"variant must be one of {VARIANTS}, got {variant!r}")
+    p = fitted if roll is None else fitted._replace(roll=roll)
     if variant == "physio":
-        return fitted
-    p = fitted._replace(delay=np.asarray(0.0), reflex_boost=np.asarray(0.0))
+        return p
+    p = p._replace(delay=np.asarray(0.0), reflex_boost=np.asarray(0.0))
     if variant == "paper":
         p = p._replace(recruit=np.zeros_like(np.asarray(fitted.recruit)))
     return p
@@ -47,8 +53,13 @@ def main(argv=None) -> int:
     ap.add_argument("fit_result", type=Path, help="result.json of mjx-rider fit")
     ap.add_argument("variant", choices=VARIANTS)
     ap.add_argument("out", type=Path)
+    ap.add_argument("--roll", metavar="SET",
+                    help="take the roll PID from SET (params JSON, result.json or 'default')")
     a = ap.parse_args(argv)
-    p = controller(rp.load(a.fit_result), a.variant)
+    roll = None
+    if a.roll:
+        roll = next(iter(rp.load_named([f"roll={a.roll}"]).values())).roll
+    p = controller(rp.load(a.fit_result), a.variant, roll)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     rp.save(a.out, p)
     print(f"wrote {a.out} ({a.variant} controller on the neck of {a.fit_result})", file=sys.stderr)

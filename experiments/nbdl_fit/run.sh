@@ -13,6 +13,8 @@
 #                 kept, and the flexor PID's recruitment of SCM/scalenes and the yaw group free
 #                 (spec_tune_recruit.json)
 #   tune-physio   the physiological controller: the fitted delay and activation dynamics kept
+#   tune-paper-pitch  tune-paper with only the two pitch PIDs free (spec_tune_pitch.json) and the
+#                 roll PID taken from PAPER_ROLL (default: default_params()'s)
 #   validate      mjx_rider validate with the paper-tuned and the physiological parameters
 #
 # The NBDL 15 g runs are held out for validation and are not read here. Sizes: POP, GENS (fit
@@ -106,11 +108,12 @@ run() {  # name default_limit command...
   echo "== $name: rc $rc, wall $((SECONDS - t0)) s" | tee -a "$out/steps.log"
 }
 
-tune_step() {  # name base_variant spec
+tune_step() {  # name base_variant spec [controllers.py options]
   local name=$1 variant=$2 spec=$3
-  "$py" "$here/controllers.py" "$out/fit_cmaes/result.json" "$variant" "$out/$variant.json" \
-    || return
-  run "$name" 420 mjx_rider tune --method cmaes --spec "$spec" --base "$out/$variant.json" \
+  shift 3
+  "$py" "$here/controllers.py" "$out/fit_cmaes/result.json" "$variant" "$out/$name.base.json" \
+    "$@" || return
+  run "$name" 420 mjx_rider tune --method cmaes --spec "$spec" --base "$out/$name.base.json" \
     --scenarios "$TUNE_SCENARIOS" --objective "$OBJ" --popsize "$TPOP" \
     --generations "$TGENS" --seed 0 --no-progress $TUNE_FLAGS "${tune_extra[@]}" \
     "${model_args[@]}" "${resume[@]}" --out "$out/$name"
@@ -126,10 +129,12 @@ for s in "${steps[@]}"; do
     tune-paper) tune_step tune-paper paper pid ;;
     tune-recruit) tune_step tune-recruit recruit "$here/spec_tune_recruit.json" ;;
     tune-physio) tune_step tune-physio physio pid ;;
+    tune-paper-pitch) tune_step tune-paper-pitch paper "$here/spec_tune_pitch.json" \
+        --roll "${PAPER_ROLL:-default}" ;;
     validate)
       q=()
       [ "${QUICK:-0}" = 1 ] && q=(--quick)
-      for v in paper recruit physio; do
+      for v in paper paper-pitch recruit physio; do
         [ -f "$out/tune-$v/result.json" ] || continue
         run "validate-$v" 300 mjx_rider validate --params "$out/tune-$v/result.json" \
           --nbdl "$data" "${q[@]}" "${model_args[@]}" --out "$out/validate_$v" --force
