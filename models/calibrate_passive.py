@@ -1,6 +1,7 @@
 """Calibrate the nonlinear passive neck (``mjx_rider.passive``) and draw it beside its sources.
 
-Run: ``python models/calibrate_passive.py [--out experiments/results/passive] [--quick]``
+Run: ``python models/calibrate_passive.py [--out experiments/results/passive] [--quick]
+[--model FILE.xml --params-out FILE_passive.json]``
 (native MuJoCo + SciPy, CPU, ~2 min). Writes ``models/passive_data/calibrated.json`` (read by
 ``mjx_rider.passive.load_params``), ``calibration.json`` and the figures in ``--out``, and prints
 the parameters and tables. Every number it uses is cited below; ``models/README.md`` (*Passive
@@ -119,6 +120,10 @@ def _parse(argv):
     ap.add_argument("--quick", action="store_true", help="coarser continuation, no plots")
     ap.add_argument("--no-write", action="store_true", help="do not rewrite calibrated.json")
     ap.add_argument("--params-out", type=Path, default=OUT_PARAMS)
+    ap.add_argument("--model", default="rider",
+                    help="the model to calibrate: rider (default) or an MJCF file; for a variant "
+                         "write its calibration beside it as <stem>_passive.json (--params-out), "
+                         "which mjx_rider.model.load reads for that file")
     ap.add_argument("--bmin", type=float, default=3.0, help="lower bound of beta * theta")
     return ap.parse_args(argv)
 
@@ -306,7 +311,7 @@ def result(fits, r: RomTone, d: Damping, table, checks, zeta_t) -> dict:
 def main(argv=None):
     args = _parse(argv)
 
-    model = load()
+    model = load(args.model)
     neck = ps.Neck.from_model(model.mj, model.meta, NECK_DOFS)
     rows = read_segments()
     series, _, fits, P0 = fit_shape(model, rows, args.bmin)
