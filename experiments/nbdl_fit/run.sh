@@ -15,6 +15,8 @@
 #   tune-physio   the physiological controller: the fitted delay and activation dynamics kept
 #   tune-paper-pitch  tune-paper with only the two pitch PIDs free (spec_tune_pitch.json) and the
 #                 roll PID taken from PAPER_ROLL (default: default_params()'s)
+#   (PAPER_FLAGS: extra controllers.py options for tune-paper, e.g. "--activation 0.01,0.04": the
+#   paper ignored activation dynamics, so the fitted ones replaced by MuJoCo's defaults)
 #   validate      mjx_rider validate with the paper-tuned and the physiological parameters
 #
 # The NBDL 15 g runs are held out for validation and are not read here. Sizes: POP, GENS (fit
@@ -126,7 +128,7 @@ for s in "${steps[@]}"; do
     fit-gradient) run fit-gradient 420 mjx_rider fit "${fit_args[@]}" --method gradient \
         --steps "$STEPS" --lr 0.05 --autodiff "${FIT_AUTODIFF:-reverse}" "${resume[@]}" \
         --out "$out/fit_gradient" ;;
-    tune-paper) tune_step tune-paper paper pid ;;
+    tune-paper) tune_step tune-paper paper pid ${PAPER_FLAGS:-} ;;
     tune-recruit) tune_step tune-recruit recruit "$here/spec_tune_recruit.json" ;;
     tune-physio) tune_step tune-physio physio pid ;;
     tune-paper-pitch) tune_step tune-paper-pitch paper "$here/spec_tune_pitch.json" \
