@@ -1,7 +1,7 @@
 """Calibrate the nonlinear passive neck (``mjx_rider.passive``) and draw it beside its sources.
 
 Run: ``python models/calibrate_passive.py [--out experiments/results/passive] [--quick]
-[--model FILE.xml --params-out FILE_passive.json]``
+[--model FILE.xml]`` (a variant's calibration goes beside it as ``FILE_passive.json``)
 (native MuJoCo + SciPy, CPU, ~2 min). Writes ``models/passive_data/calibrated.json`` (read by
 ``mjx_rider.passive.load_params``), ``calibration.json`` and the figures in ``--out``, and prints
 the parameters and tables. Every number it uses is cited below; ``models/README.md`` (*Passive
@@ -119,11 +119,17 @@ def _parse(argv):
     ap.add_argument("--out", type=Path, default=HERE.parent / "experiments/results/passive")
     ap.add_argument("--quick", action="store_true", help="coarser continuation, no plots")
     ap.add_argument("--no-write", action="store_true", help="do not rewrite calibrated.json")
-    ap.add_argument("--params-out", type=Path, default=OUT_PARAMS)
-    ap.add_argument("--model", default="rider",
-                    help="the model to calibrate: rider (default) or an MJCF file; for a variant "
-                         "write its calibration beside it as <stem>_passive.json (--params-out), "
-                         "which mjx_rider.model.load reads for that file")
+    ap.add_argument(
+        "--params-out",
+        type=Path,
+        help="where to write the calibration (default: passive_data/calibrated.json for rider, "
+        "<stem>_passive.json beside any other --model, which mjx_rider.model.load reads for it)",
+    )
+    ap.add_argument(
+        "--model",
+        default="rider",
+        help="the model to calibrate: rider (default) or an MJCF file (a variant)",
+    )
     ap.add_argument("--bmin", type=float, default=3.0, help="lower bound of beta * theta")
     return ap.parse_args(argv)
 
@@ -308,10 +314,22 @@ def result(fits, r: RomTone, d: Damping, table, checks, zeta_t) -> dict:
     }
 
 
+def params_out(args, model) -> Path:
+    """Where the calibration goes: ``--params-out``, else ``passive_data/calibrated.json`` for
+    the shipped rider and ``<stem>_passive.json`` beside any other model (never the shipped file
+    for a variant)."""
+    if args.params_out is not None:
+        return args.params_out
+    if args.model == "rider":
+        return OUT_PARAMS
+    return model.path.with_name(f"{model.path.stem}_passive.json")
+
+
 def main(argv=None):
     args = _parse(argv)
 
     model = load(args.model)
+    args.params_out = params_out(args, model)
     neck = ps.Neck.from_model(model.mj, model.meta, NECK_DOFS)
     rows = read_segments()
     series, _, fits, P0 = fit_shape(model, rows, args.bmin)
