@@ -59,6 +59,8 @@ __all__ = [
     "default_params",
     "from_dict",
     "load",
+    "load_named",
+    "load_set",
     "passive_of",
     "passive_params",
     "save",
@@ -527,5 +529,11 @@ def load_named(items: Iterable[str], option: str = "--params") -> dict[str, Ride
                 f"{option} {item!r}: expected LABEL=FILE (FILE a parameter JSON, a fit's or "
                 "tune's result.json, or 'default')"
             )
-        out[label] = default_params() if file == "default" else load(file)
+        out[label] = load_set(file)
     return out
+
+
+def load_set(file: str | Path) -> RiderParams:
+    """``default_params()`` for ``default``, else the parameter JSON or ``tune``/``fit`` result
+    ``file`` (``load``): the ``FILE`` of the scripts' ``LABEL=FILE`` arguments."""
+    return default_params() if str(file) == "default" else load(file)

@@ -72,9 +72,7 @@ def main(argv=None) -> int:
         if len(act) != 2 or not all(0 < x <= 1 for x in act):
             ap.error(f"--activation {a.activation!r}: two time constants in (0, 1] s, "
                      "comma-separated")
-    roll = None
-    if a.roll:
-        roll = next(iter(rp.load_named([f"roll={a.roll}"]).values())).roll
+    roll = rp.load_set(a.roll).roll if a.roll else None
     p = controller(rp.load(a.fit_result), a.variant, roll, act)
     a.out.parent.mkdir(parents=True, exist_ok=True)
     rp.save(a.out, p)
