@@ -110,21 +110,24 @@ def shear_model(folder: Path, stiffness: float, zeta: float):
     return m, f"shear {stiffness / 1e3:g} N/mm, {damping:.0f} N s/m", m.qadr["head_shear"]
 
 
+def _lower_edit(dz: float) -> tuple[str, str]:
+    """The (old, new) edit that moves ``neck_pitch``'s axis by ``dz`` (m) along the neck's z."""
+    return LOWER, LOWER.replace('pos="0 0 0"', f'pos="0 0 {dz:.6g}"')
+
+
 def lower_hinge_model(folder: Path, dz: float):
-    new = LOWER.replace('pos="0 0 0"', f'pos="0 0 {dz:.6g}"')
-    return _edited(folder, f"lower_{dz:g}", LOWER, new), f"lower hinge {1e3 * dz:+.0f} mm", None
+    m = _edited(folder, f"lower_{dz:g}", *_lower_edit(dz))
+    return m, f"lower hinge {1e3 * dz:+.0f} mm", None
 
 
 def head_com_model(folder: Path, dz: float, lower: float | None = None, dx: float = 0.0):
     """The head's centre of mass ``dz`` (m) along the head frame's z and ``dx`` along its x
     (forward), with the lower pitch hinge moved by ``lower`` (m) too if given."""
-    new = HEAD_COM.replace(f'{HEAD_COM_X} 0 {HEAD_COM_Z}"',
-                           f'{HEAD_COM_X + dx:.7g} 0 {HEAD_COM_Z + dz:.7g}"')
-    edits = [(HEAD_COM, new)]
+    edits = [(HEAD_COM, f'<inertial pos="{HEAD_COM_X + dx:.7g} 0 {HEAD_COM_Z + dz:.7g}"')]
     label = f"head COM {1e3 * dz:+.0f} mm" if dx == 0 else \
         f"head COM {1e3 * dx:+.1f} mm forward, {1e3 * dz:+.1f} mm up"
     if lower is not None:
-        edits.append((LOWER, LOWER.replace('pos="0 0 0"', f'pos="0 0 {lower:.6g}"')))
+        edits.append(_lower_edit(lower))
         label += f", lower hinge {1e3 * lower:+.0f} mm"
     tag = (f"com_{dz:g}" if dx == 0 else f"com_{dx:g}_{dz:g}") + \
         ("" if lower is None else f"_lower_{lower:g}")
