@@ -174,6 +174,19 @@ def test_equals_loop_of_single_rollouts(chunked, loop_reference):
             )
 
 
+def test_worst_is_the_largest_weighted_scenario_loss(evaluator, params_list, loop_reference):
+    """``worst=True`` (``tune --zn-worst``): the loss is max_m W_m J_m of the loop's own
+    per-scenario objectives, not their mean; a failed world still gives +inf."""
+    import dataclasses
+
+    per = loop_reference[0]
+    r = _run(dataclasses.replace(evaluator, worst=True), params_list)
+    np.testing.assert_allclose(r.loss[[0, 2]], (per[[0, 2]] * W).max(1), rtol=1e-9)
+    assert r.loss[1] == np.inf
+    mean = (per[[0, 2]] * W).sum(1) / W.sum()
+    assert not np.allclose(r.loss[[0, 2]], mean)  # a different reduction, not the same number
+
+
 def test_cpu_loop_mode_equals_the_vmap_chunks(model, scenarios, objective, params_list, chunked):
     """The CPU default (one parameter set per call, the model closed over) gives the same
     losses, statuses and metrics as the accelerator path."""

@@ -1,7 +1,9 @@
-"""``tune --zn-relative``: scenario weights 1 / (ZN's objective), checked against plain single
-rollouts of the same parameters (``rollout.make_rollout`` + ``Objective``, not the evaluator),
-and the comparison's Markdown says how the scenarios were weighted."""
+"""``tune --zn-relative`` / ``--zn-worst``: scenario weights 1 / (ZN's objective), checked
+against plain single rollouts of the same parameters (``rollout.make_rollout`` + ``Objective``,
+not the evaluator); the worst-ratio reduction; and the comparison's Markdown says how the
+scenarios were weighted."""
 
+import jax.numpy as jnp
 import numpy as np
 import pytest
 from _helpers import jit_rollout
@@ -11,6 +13,7 @@ from mjx_rider import rollout
 from mjx_rider import scenarios as sc
 from mjx_rider.model import load
 from tuning import comparison
+from tuning.evaluate import scenario_loss
 from tuning.objectives import Objective
 from tuning.tune import zn_weights
 
@@ -45,3 +48,16 @@ def test_markdown_names_the_weights():
     assert "weighted by 1 / ZN's objective, mean weight 1: a 1.5, b 0.5" in md
     md = comparison.comparison_markdown({**comp, "scenario_weights": None})
     assert "mean over scenarios" in md
+    md = comparison.comparison_markdown({**comp, "worst": True})
+    assert "the worst over scenarios of objective / ZN's objective, weights a 1.5, b 0.5" in md
+
+
+def test_worst_reduction_skips_zero_weights():
+    """``scenario_loss(worst=True)``: max_m w_m J_m over the weighted scenarios; a weight-0
+    scenario is left out even where its objective is +inf (no 0 * inf), as in the mean."""
+    per = np.array([[2.0, 3.0, np.inf], [4.0, 1.0, 5.0]])
+    w = np.array([0.5, 1.0, 0.0])
+    got = np.asarray(scenario_loss(jnp.asarray(per), w, worst=True))
+    np.testing.assert_allclose(got, [3.0, 2.0])
+    np.testing.assert_allclose(np.asarray(scenario_loss(jnp.asarray(per), w)),
+                               [(1.0 + 3.0) / 1.5, (2.0 + 1.0) / 1.5])

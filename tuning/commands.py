@@ -229,6 +229,9 @@ def add_subcommands(sub) -> None:
     t.add_argument("--zn-relative", action="store_true",
                    help="weigh each scenario by 1 / ZN's objective on it: minimise the mean "
                         "ratio to ZN (a scenario no gain set can fix does not drown the others)")
+    t.add_argument("--zn-worst", action="store_true",
+                   help="minimise the worst ratio to ZN's objective over the scenarios instead "
+                        "of the mean (below 1: better than ZN in every scenario)")
     t.add_argument("--start-from-zn", action="store_true",
                    help="start the search at the ZN gains (clipped into the spec's bounds)")
     t.add_argument("--no-plots", action="store_true", help="skip comparison.png")
@@ -382,7 +385,8 @@ def cmd_tune(a: argparse.Namespace) -> int:
          f"parameter(s), objective {terms}, out {rd.path}")
     zn = ZNConfig(points=a.zn_points, duration=a.zn_duration, load_g=a.zn_load_g, file=a.zn)
     config = TuneConfig(a.method, search_cfg, zn, _settings(a), plots=not a.no_plots,
-                        zn_relative=a.zn_relative, start_from_zn=a.start_from_zn,
+                        zn_relative=a.zn_relative, zn_worst=a.zn_worst,
+                        start_from_zn=a.start_from_zn,
                         extra={"command": "tune", "spec_arg": a.spec, "duration": a.duration},
                         inputs=_tune_inputs(a, names))
     report = _guard(lambda: tune(model, scenarios, spec, objective, config,

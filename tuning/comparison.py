@@ -51,9 +51,11 @@ def comparison_markdown(comp: dict) -> str:
         return "-" if x is None or not math.isfinite(x) else f"{x:.3g}{unit}"
 
     w = comp.get("scenario_weights")
+    ws = "" if w is None else ", ".join(
+        f"{n} {x:.3g}" for n, x in zip(comp["scenarios"], w, strict=True))
     mean = "mean over scenarios" if w is None else (
-        "scenarios weighted by 1 / ZN's objective, mean weight 1: "
-        + ", ".join(f"{n} {x:.3g}" for n, x in zip(comp["scenarios"], w, strict=True)))
+        f"the worst over scenarios of objective / ZN's objective, weights {ws}"
+        if comp.get("worst") else f"scenarios weighted by 1 / ZN's objective, mean weight 1: {ws}")
     lines = [
         f"# Tuned ({comp['method']}) vs Ziegler-Nichols", "",
         f"Objective: `{comp['objective_text']}` ({mean}: ZN "

@@ -95,9 +95,14 @@ def _check_weights(weights, infos):
     return w
 
 
-def mean_loss(per, w: np.ndarray):
-    """Weighted mean over the last axis; scenarios of weight 0 are skipped (no 0 * inf)."""
+def scenario_loss(per, w: np.ndarray, worst: bool = False):
+    """The loss over the scenarios (last axis): their weighted mean or, with ``worst``, the
+    largest weighted term ``max_m w_m per_m`` (with ``w_m`` = 1 / a baseline's objective: the
+    worst ratio to the baseline, < 1 when every scenario beats it). Scenarios of weight 0 are
+    skipped (no 0 * inf)."""
     keep = np.flatnonzero(w > 0)
+    if worst:
+        return jnp.max(per[..., keep] * jnp.asarray(w[keep], per.dtype), axis=-1)
     ww = jnp.asarray(w[keep] / w[keep].sum(), per.dtype)
     return jnp.sum(per[..., keep] * ww, axis=-1)
 
@@ -135,6 +140,7 @@ class Evaluator:
     smooth: bool
     options: BatchOptions
     _reduce: object = field(repr=False)
+    worst: bool = False  # the scenarios' worst weighted loss instead of the mean (scenario_loss)
 
     @property
     def model(self) -> RiderModel:
@@ -170,7 +176,7 @@ class Evaluator:
         mets = {k: np.asarray(v) for k, v in res.values.get("metrics", {}).items()}
         for k, v in res.values.get("traces", {}).items():
             mets[f"trace.{k}"] = np.asarray(v)
-        loss = np.asarray(mean_loss(jnp.asarray(per), self.weights))
+        loss = np.asarray(scenario_loss(jnp.asarray(per), self.weights, self.worst))
         return EvalResult(np.where(np.isnan(loss), np.inf, loss), per, res.status, mets)
 
     def loss_fn_batch(self, spec):
@@ -181,7 +187,7 @@ class Evaluator:
                        report_inf: bool = True, with_aux: bool = False):
         """:func:`loss_fn_single` on this evaluator's batch, objective, references, weights."""
         return _loss_fn_single(spec, self.batch, self.objective, self.references, self.weights,
-                               penalty, report_inf, with_aux)
+                               penalty, report_inf, with_aux, self.worst)
 
     def value_and_grad_batch(self, spec, *, penalty: float = DEFAULT_PENALTY,
                              autodiff: str = "reverse"):
@@ -193,7 +199,8 @@ class Evaluator:
         In one process with several devices (``options.devices``, default all local ones) the
         sets are spread over them (``jax.sharding``; N padded to a multiple of their count)."""
         return _value_and_grad_batch(spec, self.batch, self.objective, self.references,
-                                     self.weights, penalty, self.options.devices, autodiff)
+                                     self.weights, penalty, self.options.devices, autodiff,
+                                     self.worst)
 
 
 def make_evaluator(
@@ -204,6 +211,7 @@ def make_evaluator(
     *,
     references: Sequence[Reference | None] | None = None,
     weights: Sequence[float] | None = None,
+    worst: bool = False,
     smooth: bool = False,
     metrics: bool = True,
     traces: bool = False,
@@ -212,7 +220,8 @@ def make_evaluator(
     """Compile-once evaluator of N parameter sets x M scenarios.
 
     ``references``: one :class:`~tuning.objectives.Reference` (or None) per scenario for the
-    tracking terms. ``weights``: per-scenario weights of the mean loss (default equal).
+    tracking terms. ``weights``: per-scenario weights of the mean loss (default equal);
+    ``worst``: the loss is the largest weighted scenario term instead (:func:`scenario_loss`).
     ``smooth``: the objective's differentiable surrogates (default: the exact metrics, what a
     gradient-free method should rank by). ``metrics``: also return ``Objective.report`` of every
     world. ``traces``: also return the recorded series in ``metrics`` (keys
@@ -230,7 +239,7 @@ def make_evaluator(
     w = _check_weights(weights, batch.infos)
     tracked = any(r is not None for r in refs)
     reduce = _objective_reduce(batch, objective, smooth, metrics, traces, tracked)
-    return Evaluator(batch, objective, refs, w, smooth, options, reduce)
+    return Evaluator(batch, objective, refs, w, smooth, options, reduce, worst)
 
 
 def loss_fn_batch(spec, evaluator: Evaluator):
@@ -254,7 +263,7 @@ class SingleAux(NamedTuple):
     status: jax.Array  # (M,) int
 
 
-def _core(spec, batch: Batch, objective, w, penalty, report_inf):
+def _core(spec, batch: Batch, objective, w, penalty, report_inf, worst=False):
     """``core(z, drives, references) -> (value, SingleAux)``: the differentiable loss of one
     parameter set (smooth objective; a failed world's term replaced by ``penalty``)."""
     mx = rollout.put_model(batch.model)
@@ -264,16 +273,17 @@ def _core(spec, batch: Batch, objective, w, penalty, report_inf):
 
     def core(z, drives, references):  # the model closed over (mjx_rider.batch)
         per, status, _ = batch.reduced(mx, spec.to_params(z), drives, references, per_world)
-        loss = mean_loss(jnp.where(jnp.isfinite(per), per, penalty), w)
-        reported = mean_loss(per, w)
+        loss = scenario_loss(jnp.where(jnp.isfinite(per), per, penalty), w, worst)
+        reported = scenario_loss(per, w, worst)
         value = loss + jax.lax.stop_gradient(reported - loss) if report_inf else loss
         return value, SingleAux(reported, per, status)
 
     return core
 
 
-def _loss_fn_single(spec, batch: Batch, objective, refs, w, penalty, report_inf, with_aux):
-    jcore = jax.jit(_core(spec, batch, objective, w, penalty, report_inf))
+def _loss_fn_single(spec, batch: Batch, objective, refs, w, penalty, report_inf, with_aux,
+                    worst=False):
+    jcore = jax.jit(_core(spec, batch, objective, w, penalty, report_inf, worst))
 
     def f(z):
         value, aux = jcore(z, batch.drives, refs)
@@ -307,14 +317,15 @@ def batched_grad(core, tree, autodiff: str = "reverse"):
     return flat
 
 
-def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str = "reverse"):
+def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str = "reverse",
+                 worst: bool = False):
     """``(flat, forward, leaves)``: the batched gradient program of
     :func:`_value_and_grad_batch`, before any caching or sharding. ``flat(z_batch, *leaves) ->
     (values, grads, aux.value, aux.per_scenario, aux.status)`` takes flat arrays (what
     ``jax.export`` saves); ``forward`` is the cheap forward trace that keys its saved export
     (:mod:`mjx_rider.aot`); ``leaves`` are the drives' and references' arrays
     (``benchmarks/grad_trace_split.py`` times this program's stages apart)."""
-    core = _core(spec, batch, objective, w, penalty, True)
+    core = _core(spec, batch, objective, w, penalty, True, worst)
     leaves, tree = jax.tree.flatten((batch.drives, refs))
     flat = batched_grad(core, tree, autodiff)
 
@@ -325,13 +336,14 @@ def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str 
 
 
 def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devices=None,
-                          autodiff: str = "reverse"):
+                          autodiff: str = "reverse", worst: bool = False):
     """``z_batch (N, dim) -> (values (N,), grads (N, dim), SingleAux batch)``: ``vmap`` of
     ``value_and_grad`` (``autodiff`` reverse) or of ``jax.jacfwd`` (forward) over parameter sets in
     one compiled call (many starts / candidates of a gradient fit at once; the reported value is
     +inf for a failed world, its gradient finite), the sets spread over several local devices
     where there are (:func:`_grad_shardings`)."""
-    flat, forward, leaves = grad_program(spec, batch, objective, refs, w, penalty, autodiff)
+    flat, forward, leaves = grad_program(spec, batch, objective, refs, w, penalty, autodiff,
+                                         worst)
     programs = {}
     n_dev, shardings = _grad_shardings(devices, len(leaves))
 
