@@ -174,17 +174,22 @@ def test_equals_loop_of_single_rollouts(chunked, loop_reference):
             )
 
 
-def test_worst_is_the_largest_weighted_scenario_loss(evaluator, params_list, loop_reference):
-    """``worst=True`` (``tune --zn-worst``): the loss is max_m W_m J_m of the loop's own
-    per-scenario objectives, not their mean; a failed world still gives +inf."""
+def test_worst_and_beat_combine_the_loop_losses(evaluator, params_list, loop_reference):
+    """``combine`` (``tune --zn-relative worst|beat``) on the loop's own per-scenario
+    objectives J: ``worst`` = max_m W_m J_m, ``beat`` = mean_m W_m J_m + 10 sum_m
+    max(W_m J_m - 1, 0); a failed world still gives +inf."""
     import dataclasses
 
     per = loop_reference[0]
-    r = _run(dataclasses.replace(evaluator, worst=True), params_list)
-    np.testing.assert_allclose(r.loss[[0, 2]], (per[[0, 2]] * W).max(1), rtol=1e-9)
-    assert r.loss[1] == np.inf
-    mean = (per[[0, 2]] * W).sum(1) / W.sum()
-    assert not np.allclose(r.loss[[0, 2]], mean)  # a different reduction, not the same number
+    r = per[[0, 2]] * W
+    worst = _run(dataclasses.replace(evaluator, combine="worst"), params_list)
+    np.testing.assert_allclose(worst.loss[[0, 2]], r.max(1), rtol=1e-9)
+    beat = _run(dataclasses.replace(evaluator, combine="beat"), params_list)
+    np.testing.assert_allclose(beat.loss[[0, 2]],
+                               r.mean(1) + 10 * np.maximum(r - 1, 0).sum(1), rtol=1e-9)
+    assert worst.loss[1] == beat.loss[1] == np.inf
+    assert not np.allclose(worst.loss[[0, 2]], (per[[0, 2]] * W).sum(1) / W.sum())
+    assert (r > 1).any()  # the penalty is exercised
 
 
 def test_cpu_loop_mode_equals_the_vmap_chunks(model, scenarios, objective, params_list, chunked):

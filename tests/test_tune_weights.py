@@ -1,4 +1,4 @@
-"""``tune --zn-relative`` / ``--zn-worst``: scenario weights 1 / (ZN's objective), checked
+"""``tune --zn-relative [mean|worst|beat]``: scenario weights 1 / (ZN's objective), checked
 against plain single rollouts of the same parameters (``rollout.make_rollout`` + ``Objective``,
 not the evaluator); the worst-ratio reduction; and the comparison's Markdown says how the
 scenarios were weighted."""
@@ -48,16 +48,26 @@ def test_markdown_names_the_weights():
     assert "weighted by 1 / ZN's objective, mean weight 1: a 1.5, b 0.5" in md
     md = comparison.comparison_markdown({**comp, "scenario_weights": None})
     assert "mean over scenarios" in md
-    md = comparison.comparison_markdown({**comp, "worst": True})
+    md = comparison.comparison_markdown({**comp, "combine": "worst"})
     assert "the worst over scenarios of objective / ZN's objective, weights a 1.5, b 0.5" in md
+    md = comparison.comparison_markdown({**comp, "combine": "beat"})
+    assert "plus 10 x each ratio's excess over 1, weights a 1.5, b 0.5" in md
 
 
-def test_worst_reduction_skips_zero_weights():
-    """``scenario_loss(worst=True)``: max_m w_m J_m over the weighted scenarios; a weight-0
-    scenario is left out even where its objective is +inf (no 0 * inf), as in the mean."""
+def test_combine_skips_zero_weights():
+    """``scenario_loss``: a weight-0 scenario is left out even where its objective is +inf (no
+    0 * inf), in the mean, the worst ratio and ``beat``; an unknown mode is an InputError."""
+    from mjx_rider.csvio import InputError
+
     per = np.array([[2.0, 3.0, np.inf], [4.0, 1.0, 5.0]])
     w = np.array([0.5, 1.0, 0.0])
-    got = np.asarray(scenario_loss(jnp.asarray(per), w, worst=True))
-    np.testing.assert_allclose(got, [3.0, 2.0])
-    np.testing.assert_allclose(np.asarray(scenario_loss(jnp.asarray(per), w)),
-                               [(1.0 + 3.0) / 1.5, (2.0 + 1.0) / 1.5])
+    r = per[:, :2] * w[:2]  # [[1, 3], [2, 1]]
+
+    def f(mode):
+        return np.asarray(scenario_loss(jnp.asarray(per), w, mode))
+
+    np.testing.assert_allclose(f("worst"), [3.0, 2.0])
+    np.testing.assert_allclose(f("mean"), [(1.0 + 3.0) / 1.5, (2.0 + 1.0) / 1.5])
+    np.testing.assert_allclose(f("beat"), r.mean(1) + 10 * np.maximum(r - 1, 0).sum(1))
+    with pytest.raises(InputError, match="combine must be one of mean, worst, beat"):
+        f("max")

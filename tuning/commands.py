@@ -226,12 +226,13 @@ def add_subcommands(sub) -> None:
                    help="ZN: length of each excitation run (s)")
     t.add_argument("--zn-load-g", type=float, default=0.2, metavar="G",
                    help="ZN: size of the load step (g)")
-    t.add_argument("--zn-relative", action="store_true",
-                   help="weigh each scenario by 1 / ZN's objective on it: minimise the mean "
-                        "ratio to ZN (a scenario no gain set can fix does not drown the others)")
-    t.add_argument("--zn-worst", action="store_true",
-                   help="minimise the worst ratio to ZN's objective over the scenarios instead "
-                        "of the mean (below 1: better than ZN in every scenario)")
+    t.add_argument("--zn-relative", nargs="?", const="mean", default=None,
+                   choices=("mean", "worst", "beat"),
+                   help="weigh each scenario by 1 / ZN's objective on it and minimise the "
+                        "ratios to ZN: their mean (the default; a scenario no gain set can fix "
+                        "does not drown the others), their worst (below 1: better than ZN in "
+                        "every scenario), or 'beat': their mean plus 10 x each ratio's excess "
+                        "over 1 (every scenario pulls, none may lose to ZN)")
     t.add_argument("--start-from-zn", action="store_true",
                    help="start the search at the ZN gains (clipped into the spec's bounds)")
     t.add_argument("--no-plots", action="store_true", help="skip comparison.png")
@@ -385,8 +386,8 @@ def cmd_tune(a: argparse.Namespace) -> int:
          f"parameter(s), objective {terms}, out {rd.path}")
     zn = ZNConfig(points=a.zn_points, duration=a.zn_duration, load_g=a.zn_load_g, file=a.zn)
     config = TuneConfig(a.method, search_cfg, zn, _settings(a), plots=not a.no_plots,
-                        zn_relative=a.zn_relative, zn_worst=a.zn_worst,
-                        start_from_zn=a.start_from_zn,
+                        zn_relative=a.zn_relative is not None,
+                        zn_combine=a.zn_relative or "mean", start_from_zn=a.start_from_zn,
                         extra={"command": "tune", "spec_arg": a.spec, "duration": a.duration},
                         inputs=_tune_inputs(a, names))
     report = _guard(lambda: tune(model, scenarios, spec, objective, config,

@@ -95,16 +95,32 @@ def _check_weights(weights, infos):
     return w
 
 
-def scenario_loss(per, w: np.ndarray, worst: bool = False):
-    """The loss over the scenarios (last axis): their weighted mean or, with ``worst``, the
-    largest weighted term ``max_m w_m per_m`` (with ``w_m`` = 1 / a baseline's objective: the
-    worst ratio to the baseline, < 1 when every scenario beats it). Scenarios of weight 0 are
-    skipped (no 0 * inf)."""
+# how the scenarios' losses combine (``scenario_loss``); ``beat``'s penalty per unit of ratio
+COMBINE = ("mean", "worst", "beat")
+BEAT_PENALTY = 10.0
+
+
+def scenario_loss(per, w: np.ndarray, combine: str = "mean"):
+    """The loss over the scenarios (last axis), scenarios of weight 0 skipped (no 0 * inf):
+
+    * ``mean``: the weighted mean;
+    * ``worst``: the largest weighted term ``max_m w_m per_m``: with ``w_m`` = 1 / a baseline's
+      objective, the worst ratio to the baseline (< 1 when every scenario beats it);
+    * ``beat``: the mean of the weighted terms plus ``BEAT_PENALTY`` x each term's excess over
+      1: with those weights, the mean ratio to the baseline, penalised wherever a scenario is
+      worse than the baseline (every scenario keeps its pull, unlike ``worst``).
+    """
     keep = np.flatnonzero(w > 0)
-    if worst:
-        return jnp.max(per[..., keep] * jnp.asarray(w[keep], per.dtype), axis=-1)
-    ww = jnp.asarray(w[keep] / w[keep].sum(), per.dtype)
-    return jnp.sum(per[..., keep] * ww, axis=-1)
+    if combine == "mean":
+        ww = jnp.asarray(w[keep] / w[keep].sum(), per.dtype)
+        return jnp.sum(per[..., keep] * ww, axis=-1)
+    r = per[..., keep] * jnp.asarray(w[keep], per.dtype)
+    if combine == "worst":
+        return jnp.max(r, axis=-1)
+    if combine == "beat":
+        return jnp.mean(r, axis=-1) + BEAT_PENALTY * jnp.sum(jnp.maximum(r - 1.0, 0.0), axis=-1)
+    raise InputError(f"scenario loss: combine must be one of {', '.join(COMBINE)}, "
+                     f"got {combine!r}")
 
 
 def _objective_reduce(batch: Batch, objective: Objective, smooth: bool, metrics: bool,
@@ -140,7 +156,7 @@ class Evaluator:
     smooth: bool
     options: BatchOptions
     _reduce: object = field(repr=False)
-    worst: bool = False  # the scenarios' worst weighted loss instead of the mean (scenario_loss)
+    combine: str = "mean"  # how the scenarios' losses combine (scenario_loss)
 
     @property
     def model(self) -> RiderModel:
@@ -176,7 +192,7 @@ class Evaluator:
         mets = {k: np.asarray(v) for k, v in res.values.get("metrics", {}).items()}
         for k, v in res.values.get("traces", {}).items():
             mets[f"trace.{k}"] = np.asarray(v)
-        loss = np.asarray(scenario_loss(jnp.asarray(per), self.weights, self.worst))
+        loss = np.asarray(scenario_loss(jnp.asarray(per), self.weights, self.combine))
         return EvalResult(np.where(np.isnan(loss), np.inf, loss), per, res.status, mets)
 
     def loss_fn_batch(self, spec):
@@ -187,7 +203,7 @@ class Evaluator:
                        report_inf: bool = True, with_aux: bool = False):
         """:func:`loss_fn_single` on this evaluator's batch, objective, references, weights."""
         return _loss_fn_single(spec, self.batch, self.objective, self.references, self.weights,
-                               penalty, report_inf, with_aux, self.worst)
+                               penalty, report_inf, with_aux, self.combine)
 
     def value_and_grad_batch(self, spec, *, penalty: float = DEFAULT_PENALTY,
                              autodiff: str = "reverse"):
@@ -200,7 +216,7 @@ class Evaluator:
         sets are spread over them (``jax.sharding``; N padded to a multiple of their count)."""
         return _value_and_grad_batch(spec, self.batch, self.objective, self.references,
                                      self.weights, penalty, self.options.devices, autodiff,
-                                     self.worst)
+                                     self.combine)
 
 
 def make_evaluator(
@@ -211,7 +227,7 @@ def make_evaluator(
     *,
     references: Sequence[Reference | None] | None = None,
     weights: Sequence[float] | None = None,
-    worst: bool = False,
+    combine: str = "mean",
     smooth: bool = False,
     metrics: bool = True,
     traces: bool = False,
@@ -221,7 +237,8 @@ def make_evaluator(
 
     ``references``: one :class:`~tuning.objectives.Reference` (or None) per scenario for the
     tracking terms. ``weights``: per-scenario weights of the mean loss (default equal);
-    ``worst``: the loss is the largest weighted scenario term instead (:func:`scenario_loss`).
+    ``combine``: how the weighted scenario losses combine (``mean``, ``worst``, ``beat``:
+    :func:`scenario_loss`).
     ``smooth``: the objective's differentiable surrogates (default: the exact metrics, what a
     gradient-free method should rank by). ``metrics``: also return ``Objective.report`` of every
     world. ``traces``: also return the recorded series in ``metrics`` (keys
@@ -237,9 +254,12 @@ def make_evaluator(
         missing = [i.name for i, r in zip(batch.infos, refs, strict=True) if r is None]
         raise InputError(f"objective has tracking terms but no reference for: {missing}")
     w = _check_weights(weights, batch.infos)
+    if combine not in COMBINE:
+        raise InputError(f"evaluator: combine must be one of {', '.join(COMBINE)}, "
+                         f"got {combine!r}")
     tracked = any(r is not None for r in refs)
     reduce = _objective_reduce(batch, objective, smooth, metrics, traces, tracked)
-    return Evaluator(batch, objective, refs, w, smooth, options, reduce, worst)
+    return Evaluator(batch, objective, refs, w, smooth, options, reduce, combine)
 
 
 def loss_fn_batch(spec, evaluator: Evaluator):
@@ -263,7 +283,7 @@ class SingleAux(NamedTuple):
     status: jax.Array  # (M,) int
 
 
-def _core(spec, batch: Batch, objective, w, penalty, report_inf, worst=False):
+def _core(spec, batch: Batch, objective, w, penalty, report_inf, combine="mean"):
     """``core(z, drives, references) -> (value, SingleAux)``: the differentiable loss of one
     parameter set (smooth objective; a failed world's term replaced by ``penalty``)."""
     mx = rollout.put_model(batch.model)
@@ -273,8 +293,8 @@ def _core(spec, batch: Batch, objective, w, penalty, report_inf, worst=False):
 
     def core(z, drives, references):  # the model closed over (mjx_rider.batch)
         per, status, _ = batch.reduced(mx, spec.to_params(z), drives, references, per_world)
-        loss = scenario_loss(jnp.where(jnp.isfinite(per), per, penalty), w, worst)
-        reported = scenario_loss(per, w, worst)
+        loss = scenario_loss(jnp.where(jnp.isfinite(per), per, penalty), w, combine)
+        reported = scenario_loss(per, w, combine)
         value = loss + jax.lax.stop_gradient(reported - loss) if report_inf else loss
         return value, SingleAux(reported, per, status)
 
@@ -282,8 +302,8 @@ def _core(spec, batch: Batch, objective, w, penalty, report_inf, worst=False):
 
 
 def _loss_fn_single(spec, batch: Batch, objective, refs, w, penalty, report_inf, with_aux,
-                    worst=False):
-    jcore = jax.jit(_core(spec, batch, objective, w, penalty, report_inf, worst))
+                    combine="mean"):
+    jcore = jax.jit(_core(spec, batch, objective, w, penalty, report_inf, combine))
 
     def f(z):
         value, aux = jcore(z, batch.drives, refs)
@@ -318,14 +338,14 @@ def batched_grad(core, tree, autodiff: str = "reverse"):
 
 
 def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str = "reverse",
-                 worst: bool = False):
+                 combine: str = "mean"):
     """``(flat, forward, leaves)``: the batched gradient program of
     :func:`_value_and_grad_batch`, before any caching or sharding. ``flat(z_batch, *leaves) ->
     (values, grads, aux.value, aux.per_scenario, aux.status)`` takes flat arrays (what
     ``jax.export`` saves); ``forward`` is the cheap forward trace that keys its saved export
     (:mod:`mjx_rider.aot`); ``leaves`` are the drives' and references' arrays
     (``benchmarks/grad_trace_split.py`` times this program's stages apart)."""
-    core = _core(spec, batch, objective, w, penalty, True, worst)
+    core = _core(spec, batch, objective, w, penalty, True, combine)
     leaves, tree = jax.tree.flatten((batch.drives, refs))
     flat = batched_grad(core, tree, autodiff)
 
@@ -336,14 +356,14 @@ def grad_program(spec, batch: Batch, objective, refs, w, penalty, autodiff: str 
 
 
 def _value_and_grad_batch(spec, batch: Batch, objective, refs, w, penalty, devices=None,
-                          autodiff: str = "reverse", worst: bool = False):
+                          autodiff: str = "reverse", combine: str = "mean"):
     """``z_batch (N, dim) -> (values (N,), grads (N, dim), SingleAux batch)``: ``vmap`` of
     ``value_and_grad`` (``autodiff`` reverse) or of ``jax.jacfwd`` (forward) over parameter sets in
     one compiled call (many starts / candidates of a gradient fit at once; the reported value is
     +inf for a failed world, its gradient finite), the sets spread over several local devices
     where there are (:func:`_grad_shardings`)."""
     flat, forward, leaves = grad_program(spec, batch, objective, refs, w, penalty, autodiff,
-                                         worst)
+                                         combine)
     programs = {}
     n_dev, shardings = _grad_shardings(devices, len(leaves))
 

@@ -12,9 +12,11 @@ Two options tie the search to the baseline (``TuneConfig``): ``zn_relative`` wei
 scenario by 1 / (ZN's objective on it), so the search minimises the mean ratio to ZN and a
 scenario with a large objective that no gain set can lower much (the 1.7 g sled, whose flexors
 are too weak for it) does not drown the others; ``start_from_zn`` starts the search at the ZN
-gains (clipped into the spec's bounds). ``zn_worst`` minimises the worst of those ratios instead
-of their mean: below 1 the tuned gains beat ZN in every scenario (what the comparison asks of
-them), and no scenario can be given up for a gain elsewhere.
+gains (clipped into the spec's bounds). ``zn_combine`` says how the ratios combine
+(``evaluate.scenario_loss``): ``mean`` (the above), ``worst`` (their maximum: below 1 the tuned
+gains beat ZN in every scenario, but a scenario that does not set the maximum has no pull on the
+search) or ``beat`` (their mean plus a penalty on each ratio above 1: every scenario pulls, and
+none may lose to ZN).
 """
 
 from __future__ import annotations
@@ -41,7 +43,7 @@ from mjx_rider.provenance import json_clean
 from mjx_rider.scenarios import Scenario
 from tuning import comparison
 from tuning.driver import RunConfig
-from tuning.evaluate import make_evaluator
+from tuning.evaluate import COMBINE, make_evaluator
 from tuning.objectives import Objective
 from tuning.runlog import RunDir
 from tuning.search import SearchConfig, search
@@ -80,7 +82,7 @@ class TuneConfig:
     settings: rollout.Settings = rollout.Settings()
     plots: bool = True
     zn_relative: bool = False  # scenario weights 1 / ZN's objective (module docstring)
-    zn_worst: bool = False  # minimise the worst ratio to ZN over the scenarios (docstring)
+    zn_combine: str = "mean"  # how the ratios to ZN combine: mean, worst, beat (docstring)
     start_from_zn: bool = False  # the search starts at the ZN gains
     extra: dict = dataclasses.field(default_factory=dict)
     inputs: dict = dataclasses.field(default_factory=dict)
@@ -91,7 +93,7 @@ class TuneConfig:
             "method": self.method, "scenarios": [s.name for s in scenarios],
             "objective": dict(objective.terms), "t_from": objective.t_from,
             "zn_relative": self.zn_relative, "start_from_zn": self.start_from_zn,
-            **({"zn_worst": True} if self.zn_worst else {}),
+            **({"zn_combine": self.zn_combine} if self.zn_combine != "mean" else {}),
             "spec": spec.to_dict(), "model": str(model.path), "timestep_s": model.dt,
             "record_every": self.settings.record_every, "dtype": str(jnp.zeros(()).dtype),
             "seed": self.search.seed, "zn": dataclasses.asdict(self.zn),
@@ -151,8 +153,8 @@ def baseline(model: RiderModel, base: RiderParams, zn: ZNConfig, rd: RunDir | No
 def zn_weights(model, scenarios, objective, settings, zn_params,
                normalise: bool = True) -> np.ndarray:
     """Scenario weights 1 / (ZN's objective on the scenario), normalised to mean 1 (with
-    ``normalise=False`` the bare ratios' weights, for ``zn_worst``); a scenario where ZN fails
-    (+inf) or scores <= 0 gets the mean weight of the others (1 if none)."""
+    ``normalise=False`` the bare ratios' weights, for ``zn_combine`` worst / beat); a scenario
+    where ZN fails (+inf) or scores <= 0 gets the mean weight of the others (1 if none)."""
     ev = make_evaluator(model, scenarios, objective, settings, metrics=False, options=QUIET)
     j = np.asarray(ev(stack_params([zn_params])).per_scenario[0], float)
     good = np.isfinite(j) & (j > 0)
@@ -164,16 +166,16 @@ def zn_weights(model, scenarios, objective, settings, zn_params,
 
 
 def _search(spec, method, search_cfg, model, scenarios, objective, settings, rd, run,
-            weights=None, worst=False):
+            weights=None, combine="mean"):
     """``(tuned params, best loss, history, elapsed s)`` of the search (None for ``zn``)."""
     sub = RunConfig(None if rd is None else rd.subdir(SEARCH_DIR), run.resume, run.progress)
     if method == "cmaes":
         ev = make_evaluator(model, scenarios, objective, settings, weights=weights,
-                            worst=worst, metrics=False, options=QUIET)
+                            combine=combine, metrics=False, options=QUIET)
         found = search(spec, search_cfg, sub, loss_batch=ev.loss_fn_batch(spec))
     else:
         ev = make_evaluator(model, scenarios, objective, settings._replace(checkpoint=True),
-                            weights=weights, worst=worst, metrics=False, options=QUIET)
+                            weights=weights, combine=combine, metrics=False, options=QUIET)
         found = search(spec, search_cfg, sub, loss_single=ev.loss_fn_single(spec),
                        final_eval=True)
     return spec.to_params(jnp.asarray(found.best_z)), found.best_loss, found.history, \
@@ -181,9 +183,9 @@ def _search(spec, method, search_cfg, model, scenarios, objective, settings, rd,
 
 
 def _compare(names, scenarios, model, objective, settings, zn_params, tuned, method, plot,
-             weights=None, worst=False):
+             weights=None, combine="mean"):
     """Evaluate ZN and tuned on every scenario: (evaluation, comparison dict)."""
-    ev = make_evaluator(model, scenarios, objective, settings, weights=weights, worst=worst,
+    ev = make_evaluator(model, scenarios, objective, settings, weights=weights, combine=combine,
                         metrics=True, traces=plot is not None, options=QUIET)
     both = ev(stack_params([from_dict(params_to_dict(zn_params)),
                             from_dict(params_to_dict(tuned))]))
@@ -197,7 +199,7 @@ def _compare(names, scenarios, model, objective, settings, zn_params, tuned, met
         "objective_text": ",".join(f"{k}={v:g}" for k, v in objective.terms.items()),
         "overall": {"zn": float(both.loss[0]), "ours": float(both.loss[1])},
         "scenario_weights": None if weights is None else [float(x) for x in weights],
-        **({"worst": True} if worst else {}),
+        **({"combine": combine} if combine != "mean" else {}),
         "paper_zn": comparison.PAPER_ZN,
         "scenarios": {n: {"paper": comparison.PAPER_ACTIVE.get(
             Path(n).stem if n.endswith(".csv") else n, "-"), "zn": zn_rows[n],
@@ -226,11 +228,13 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
                           {"search": search_cfg.seed}, config.inputs, resume=run.resume)
         run = dataclasses.replace(run, run_dir=rd)
     zn_params, zn_dict = baseline(model, spec.base, config.zn, rd, run.resume, log)
-    weights, worst = None, config.zn_worst
-    if config.zn_relative or worst:
-        weights = zn_weights(model, scenarios, objective, settings, zn_params,
-                             normalise=not worst)
-        log(("scenario weights 1 / ZN objective (the loss: the worst ratio to ZN): " if worst
+    weights, combine = None, config.zn_combine
+    if combine not in COMBINE:
+        raise InputError(f"tune: --zn-relative {combine!r}: use one of {', '.join(COMBINE)}")
+    if config.zn_relative:
+        raw = combine != "mean"  # worst / beat compare each ratio with 1
+        weights = zn_weights(model, scenarios, objective, settings, zn_params, normalise=not raw)
+        log((f"scenario weights 1 / ZN objective (the loss: the ratios to ZN, {combine}): " if raw
              else "scenario weights 1 / ZN objective (mean 1): ")
             + ", ".join(f"{n} {w:.3g}" for n, w in zip(names, weights, strict=True)))
     if config.start_from_zn:
@@ -240,11 +244,11 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
     else:
         tuned, best_loss, history, elapsed = _search(
             spec, method, search_cfg, model, scenarios, objective, settings, rd, run, weights,
-            worst)
+            combine)
     log("evaluating ZN and tuned gains on every scenario...")
     plot = rd.path / "comparison.png" if config.plots and rd is not None else None
     both, comp = _compare(names, scenarios, model, objective, settings, zn_params, tuned,
-                          method, plot, weights, worst)
+                          method, plot, weights, combine)
     values = np.asarray(spec.values(tuned), float)
     result = {
         "params": params_to_dict(tuned), "method": method, "objective": dict(objective.terms),
