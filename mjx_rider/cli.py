@@ -89,6 +89,22 @@ def cmd_simulate(a: argparse.Namespace) -> int:
     return 0
 
 
+def fitted_set(fitted: str | None, params: str | None, model: str):
+    """``validate --fitted``: ``(parameters, source)`` of the ``fitted`` rows, or ``(None, None)``.
+    Unset, it is ``fitted_params()`` for the shipped rider with its own defaults (no --params,
+    --model rider) and nothing otherwise (that fit belongs to the shipped neck); ``none``: nothing;
+    else the file (a parameter JSON or a fit's result.json)."""
+    from mjx_rider import params as rp
+
+    if fitted is None:
+        if params is None and model == "rider":
+            return rp.fitted_params(), "fitted_params()"
+        return None, None
+    if fitted == "none":
+        return None, None
+    return rp.load(fitted), fitted
+
+
 def cmd_validate(a: argparse.Namespace) -> int:
     from mjx_rider import model as M
     from mjx_rider import params as rp
@@ -98,10 +114,13 @@ def cmd_validate(a: argparse.Namespace) -> int:
     check_out_dir(a.out, a.force)
     m = M.load(a.model, timestep=a.timestep)
     p = rp.load(a.params) if a.params else rp.default_params()
+    fitted, fitted_source = fitted_set(a.fitted, a.params, a.model)
     cfg = validation.Config(
         quick=a.quick,
         nbdl=Path(a.nbdl) if a.nbdl else None,
         params_source=a.params or "default_params()",
+        fitted=fitted,
+        fitted_source=fitted_source or "",
     )
     s = validation.run(m, p, Path(a.out), cfg, log=log, force=a.force)
     print(json.dumps(s, indent=1))
@@ -130,6 +149,7 @@ SIMULATE_EXAMPLES = """examples:
 VALIDATE_EXAMPLES = """examples:
   mjx-rider validate --out out/validate
   mjx-rider validate --params runs/fit1/result.json --out out/validate_fit1
+  mjx-rider validate --params runs/tune1/result.json --fitted runs/fit1/result.json
   mjx-rider validate --quick --out out/validate_quick
 """
 
@@ -198,6 +218,14 @@ def _add_validate(sub) -> None:
         default=None,
         metavar="FILE.json",
         help="parameters (a params JSON or a tune/fit result.json); default: default_params()",
+    )
+    v.add_argument(
+        "--fitted",
+        default=None,
+        metavar="FILE.json",
+        help="parameters rated on the NBDL runs and T1 pulses as `fitted` rows (an NBDL fit's "
+        "result.json: its own reflex); default: fitted_params() when neither --params nor "
+        "--model is given, else none; 'none': no such rows",
     )
     add_model_args(v)
     v.add_argument(

@@ -29,7 +29,6 @@ from mjx_rider.csvio import InputError
 from mjx_rider.helmet import DEFAULT_COM as HELMET_COM
 from mjx_rider.jsonio import kind_of, read_json
 from mjx_rider.model import GROUPS
-from mjx_rider.muscle import NECK_HILL
 from mjx_rider.params_bounds import (
     AXIS_LABELS,
     BOUNDS,
@@ -57,6 +56,7 @@ __all__ = [
     "bound",
     "bound_key",
     "default_params",
+    "fitted_params",
     "from_dict",
     "load",
     "load_named",
@@ -73,14 +73,14 @@ __all__ = [
 # and axial rotation: the smallest change (sum ln(s)^2) with every direction within 0.8 SD,
 # rounded (experiments/strength_calibration.py; table in models/README.md).
 CALIBRATED_STRENGTH = (0.95, 0.99, 0.98, 1.0, 0.9)
-# The force-velocity curve's two constants, MuJoCo's <muscle> defaults (muscle.NECK_HILL: 1.5
-# optimal lengths/s, 1.2 F0): the values the strength calibration (isometric, so unaffected) and
-# the NBDL fit of issue 10 used.
-MUSCLE_VMAX = NECK_HILL.vmax
-MUSCLE_FVMAX = NECK_HILL.fvmax
+# The force-velocity curve's two constants as the NBDL fit of issue 10 set them (default_params;
+# MuJoCo's <muscle> defaults, muscle.NECK_HILL, are 1.5 optimal lengths/s and 1.2 F0; the
+# strength calibration is isometric, so unaffected by either).
+MUSCLE_VMAX = 1.505
+MUSCLE_FVMAX = 1.793
 # The chin-chest contact (mjx_rider.chin_contact) as the NBDL fit set it (issue 10; default_params).
-CHIN_GAP = 0.04857
-CHIN_STIFFNESS = 2.967e6
+CHIN_GAP = 0.02524
+CHIN_STIFFNESS = 2.903e4
 
 
 class PID(NamedTuple):
@@ -138,18 +138,19 @@ def _defaults() -> RiderParams:
     # The paper's controller tuned on the neck fitted to the NBDL calibration runs (issue 10;
     # provenance in default_params' docstring), values rounded to 4 significant digits.
     return RiderParams(
-        flexor=_pid(49.17, 52.32, 0.2999),
-        extensor=_pid(23.21, 94.86, 2.758),
-        roll=_pid(5.582, 46.51, 0.6105),
+        flexor=_pid(44.12, 99.61, 1.81),
+        extensor=_pid(44.71, 99.9, 2.844),
+        roll=_pid(12.97, 39.9, 0.8431),
         yaw=_pid(2.0, 2.0, 0.1),
         yaw_on=jnp.asarray(0.0, float),
         feedback=jnp.asarray(1.0, float),
         delay=jnp.asarray(0.0, float),  # the paper's controller: no neural delay
-        cocontraction=jnp.asarray([0.002057, 0.03305, 0.0006, 0.01376, 0.003398], float),
-        tau_act=jnp.asarray(0.007898, float),
-        tau_deact=jnp.asarray(0.02011, float),
+        cocontraction=jnp.asarray([1.92e-07, 0.03859, 0.0006, 2.844e-07, 1.667e-06], float),
+        # the paper ignored activation dynamics: MuJoCo's muscle defaults, not the fit's
+        tau_act=jnp.asarray(0.01, float),
+        tau_deact=jnp.asarray(0.04, float),
         strength=jnp.asarray(CALIBRATED_STRENGTH, float),
-        passive_stiffness=jnp.asarray([1.079, 1.0, 1.0, 1.0], float),
+        passive_stiffness=jnp.asarray([1.4, 1.0, 1.0, 1.0], float),
         passive_rom=jnp.ones(len(PASSIVE_DIRECTIONS)),
         passive_k0=jnp.asarray(1.0, float),
         passive_tone=jnp.asarray(1.0, float),
@@ -172,60 +173,47 @@ def _defaults() -> RiderParams:
 def default_params(**overrides) -> RiderParams:
     """The paper's controller on the calibrated human neck (issue 10).
 
-    Two steps of ``experiments/nbdl_fit/run.sh`` (float32, 2026-12-24; the fit on one NVIDIA
-    H200 through ``gpu_fit_call.sh``), on the implicit-muscle step and the controller whose
-    antagonist pair shares one pitch integrator (``mjx_rider.control``: the co-contraction
-    cannot ratchet up at rest):
+    The plant is ``models/rider.xml`` with the head's centre of mass from cadaver data
+    (``models/build_rider.HEAD_COM_SHIFT``) and its passive neck recalibrated on that head
+    (``models/passive_data/calibrated.json``). Two steps of ``experiments/nbdl_fit/run.sh``
+    (float32, 2026-12-25):
 
     1. the active neck fitted to the NBDL 8 g / 12 g calibration runs (14 fitted, 6 held out;
-       the 15 g runs are never used) with the head upright at onset and the groups relaxed
-       there (``onset_activation``: at most 5 % held): ``mjx-rider fit --method cmaes``
-       (32 x 80, ``spec_nbdl_chin.json``, objective ``tracking_rms=1, tracking_peak=0.5,
-       activation_ripple=30, onset_tilt=1, onset_activation=50``, 2 s lead-in) of the reflex,
-       delay, activation dynamics, co-contraction, passive flexion stiffening and the
-       chin-chest contact (``mjx_rider.chin_contact``) within their bounds, strength and
-       passive damping kept at their calibration
-       (``experiments/results/nbdl_fit/gpu_2026-12-24_rest/fit_cmaes/``). Kept from it:
-       activation time constants (7.9 / 20.1 ms), co-contraction (flexor 0.21 %, extensor
-       3.3 %, extensor-rollers 1.4 %, yaw group 0.34 %), flexion stiffening x 1.079, chin gap
-       48.6 mm and stiffness 2.97e6 N/m^1.5;
-    2. the paper's three PIDs (no delay, the paper's groups only: ``recruit`` 0) tuned on that
-       neck by ``mjx-rider tune --method cmaes --zn-relative --start-from-zn`` (24 x 25, the
-       2-core CPU, ~30 min on a shared CPU) on the sled, circle, 0.4 g braking sled and the
-       0.2 g and 0.4 g brakings held for 4 s (``braking_0.2g_4s``, ``braking_0.4g_4s``),
-       against Ziegler-Nichols, with a 5 ms derivative filter (``tau_d``)
-       (``experiments/results/nbdl_fit/cpu_tune_paper_24x25_brake4s_both/``). The 4 s brakings
-       are beyond the paper: the tune before them (the same without them,
-       ``gpu_2026-12-24_rest/tune_paper/``: flexor 48.98 / 96.37 / 0.9985, extensor 48.59 /
-       90.06 / 1.677, roll 10.07 / 98.70 / 0.8186) held a roll limit cycle in a steady 0.4 g
-       braking that builds up after the 1.5 s test has ended (rollers 0.09 peak to peak;
-       ``experiments/braking_limit_cycle.py``).
+       the 15 g runs are never used) with its own reflex (:func:`fitted_params`: delay,
+       activation dynamics, reflex boost): ``mjx-rider fit --method cmaes`` (32 x 80 on one
+       NVIDIA H100, ``spec_nbdl_chin_fv_boost.json``, objective ``tracking_rms=1,
+       tracking_peak=0.5, activation_ripple=30, onset_tilt=1, onset_activation=50,
+       tracking_peak_time=1``, 2 s lead-in;
+       ``experiments/results/nbdl_fit/gpu_2026-12-25_com/ptime10/fit_cmaes/``). Kept from it:
+       co-contraction (extensor 3.9 %, the other groups ~0), flexion stiffening x 1.40, the
+       chin-chest contact (gap 25.2 mm, stiffness 2.90e4 N/m^1.5) and the muscles'
+       force-velocity constants (vmax 1.505 optimal lengths/s, eccentric plateau 1.793 F0);
+    2. the paper's three PIDs (no delay, the paper's groups only: ``recruit`` 0, no boost) tuned
+       on that neck by ``mjx-rider tune --method cmaes --zn-relative --start-from-zn``
+       (24 x 25, the 2-core CPU, 944 s) on the sled, circle, 0.4 g braking sled and the 0.2 g
+       and 0.4 g brakings held for 4 s, against Ziegler-Nichols, with a 5 ms derivative filter
+       (``tau_d``), and MuJoCo's activation time constants, 10 / 40 ms, instead of the fit's
+       5.0 / 178 ms: the paper ignored activation dynamics, and with the fit's the tuned
+       controller held the sled's braking by a roll limit cycle
+       (``experiments/results/nbdl_fit/gpu_2026-12-25_com/recalibrated/cpu_tune_paper_tau1040/``).
 
-    The reflex boost (``reflex_boost``, ``mjx_rider.control``, beyond the paper) is off (0): the
-    paper's controller has one constant gain. Refits of the NBDL neck with it, and the paper's
-    PIDs tuned on their necks, are in ``experiments/README.md``, *The flexion peak's time as a
-    fit term*; none of them is adopted here.
+    The tuned gains beat ZN on the tuning objective in four of the five scenarios, not in the
+    sled, where both saturate the flexors (the strength conflict): every tune on this neck that
+    beat ZN there too (``tune --zn-relative worst|beat``) held the head by a slow roll limit
+    cycle (``experiments/README.md``, *The adopted neck*). On the NBDL runs this controller,
+    without the fit's boost, lets the head flex past the volunteers' peaks (the soft fitted chin
+    contact no longer stops it); :func:`fitted_params` meets them.
 
-    The fit ran with the shared integrator's first form, whose back-calculation could push
-    ``s`` past 0 (``mjx_rider.control``). With the fit's own reflex no pitch group's activation
-    exceeds 0.31 in the NBDL runs, so the two forms agree there; the PIDs were tuned with the
-    final form.
-
-    History: from 2026-12-24 (morning) to this refit the defaults were the CPU fit
-    ``cpu_cmaes_12x50_chin_implicit`` (tau 15.7 / 173 ms; co-contraction flexor 2.8 %,
-    extensor 1.2 %, extensor-rollers 8.1 %, yaw 0.85 %; stiffening x 0.932; chin 47.8 mm /
-    2.70e6) with ``cpu_tune_paper_12x15_chin_refit``'s PIDs (flexor 39.02 / 98.49 / 4.628,
-    extensor 48.66 / 99.70 / 4.867, roll 48.01 / 99.73 / 0.7072). Both were found with the
-    flexor and extensor integrating separately, which let the pair's integrators ratchet up
-    together: at rest the fitted neck with its own reflex held the flexors at 90 % and the
-    extensors at 35 %, and those defaults 21 % and 13 % (``experiments/rest_activation.py``,
-    table of 2026-12-24 in git history). The neck of 2026-12-23
-    (``cpu_cmaes_12x25_chin_peak_lead2_onset``: yaw-group tone 49 %, tau 5.9 / 32 ms,
-    stiffening x 1.40, chin 52.5 mm / 1.68e6) was fitted on the explicit step, on which the
-    active neck's yaw hinges chattered. Before 2026-12-23 the defaults were the same two
-    steps without the chin-chest contact (``cpu_cmaes_12x25_physio``,
-    ``cpu_tune_paper_12x15_znrel``); a parameter file written then reads with this contact
-    unless it sets ``chin_stiffness`` 0.
+    History: from 2026-12-24 to 2026-12-25 the defaults were the same two steps on HYOID's head
+    centre of mass (``gpu_2026-12-24_rest/fit_cmaes`` and ``cpu_tune_paper_24x25_brake4s_both``:
+    flexor 49.17 / 52.32 / 0.2999, extensor 23.21 / 94.86 / 2.758, roll 5.582 / 46.51 / 0.6105;
+    tau 7.9 / 20.1 ms; co-contraction flexor 0.21 %, extensor 3.3 %, extensor-rollers 1.4 %, yaw
+    0.34 %; stiffening x 1.079; chin 48.6 mm / 2.97e6; MuJoCo's force-velocity constants), whose
+    NBDL peaks came 30-40 ms early. Before them: ``cpu_cmaes_12x50_chin_implicit`` with
+    ``cpu_tune_paper_12x15_chin_refit`` (2026-12-24), ``cpu_cmaes_12x25_chin_peak_lead2_onset``
+    (2026-12-23, fitted on the explicit step), and before 2026-12-23 the two steps without the
+    chin-chest contact (``cpu_cmaes_12x25_physio``, ``cpu_tune_paper_12x15_znrel``); a parameter
+    file written then reads with this contact unless it sets ``chin_stiffness`` 0.
 
     Rounded to 4 significant digits. The paper's gains are not published;
     ``experiments/README.md`` compares these with the paper, ZN and the volunteers.
@@ -234,6 +222,57 @@ def default_params(**overrides) -> RiderParams:
     :data:`BOUNDS` (``InputError``), traced ones (inside jit/vmap/grad) are not.
     """
     p = _defaults()
+    if not overrides:
+        return p
+    p = p._replace(**{k: _as_leaf(p, k, v) for k, v in overrides.items()})
+    _check(p, overrides)
+    return p
+
+
+def _fitted_reflex() -> dict:
+    # The NBDL fit's own reflex on default_params()' neck (fitted_params' docstring), values
+    # rounded to 4 significant digits.
+    return dict(
+        flexor=_pid(0.9487, 14.0, 0.16),
+        extensor=_pid(3.725, 0.6786, 0.1239),
+        roll=_pid(2.4, 0.27, 0.059),
+        delay=jnp.asarray(0.025, float),
+        tau_act=jnp.asarray(0.005008, float),
+        tau_deact=jnp.asarray(0.1779, float),
+        recruit=jnp.asarray([[0.0] * 5, [0.0, 0.0, 0.0, 0.2052, 1.0]], float),
+        reflex_boost=jnp.asarray(9.995, float),
+        boost_accel=jnp.asarray(49.75, float),
+        boost_release=jnp.asarray(2.0, float),
+    )
+
+
+def fitted_params(**overrides) -> RiderParams:
+    """The neck fitted to the NBDL calibration runs with its own reflex (issue 10): the
+    controller that met the volunteers, where :func:`default_params` is the paper's controller
+    on the same neck.
+
+    Every plant field (strength, passive neck, co-contraction, chin-chest contact, the muscles'
+    force-velocity constants) is ``default_params()``'s: one neck for both jobs. The reflex is the
+    fit's: the extensor PID and flexor kp, a 25 ms neural delay, activation time constants
+    5.0 / 178 ms, the extensor PID's recruitment of the extensor-rollers (0.21) and the yaw
+    group (1.0), and the reflex boost (``mjx_rider.control``: every reflex output x (1 + 9.995 z),
+    ``z`` the perturbation state, 1/2 at 49.75 m/s^2 of seat acceleration, released over 2 s).
+    The fit: ``mjx-rider fit --method cmaes`` (32 x 80 on one NVIDIA H100, 2026-12-25,
+    ``experiments/nbdl_fit/gpu_fit_call.sh``, variant ``chinfvb_peak_lead2_onset_rest_ptime``
+    with ``PTIME_W=1.0``: ``spec_nbdl_chin_fv_boost.json``, objective ``tracking_rms=1,
+    tracking_peak=0.5, activation_ripple=30, onset_tilt=1, onset_activation=50,
+    tracking_peak_time=1``, 2 s lead-in) on 14 of the NBDL 8 g / 12 g runs, 6 held out; the
+    NBDL 15 g runs were never used (``experiments/results/nbdl_fit/gpu_2026-12-25_com/ptime10/``).
+    It ran on the head-COM model before its passive recalibration; ``mjx-rider validate`` rates
+    it on the shipped model (``fitted`` rows). Several values sit on their bounds (delay,
+    tau_act, flexion stiffening, chin gap, muscle_vmax, the boost's three constants):
+    ``experiments/README.md``, *The adopted neck*.
+
+    Not for the paper's scenarios: the boost answers the seat's acceleration (a stand-in for
+    bracing and startle, not a published model), and it was fitted to 8-12 g impacts only.
+    ``overrides`` as in :func:`default_params`.
+    """
+    p = _defaults()._replace(**_fitted_reflex())
     if not overrides:
         return p
     p = p._replace(**{k: _as_leaf(p, k, v) for k, v in overrides.items()})

@@ -107,6 +107,13 @@ VEHICLE_MASS = 250.0  # kg, touring motorcycle proxy (APROSYS touring class, ord
 VERTEBRA_RADIUS = 0.02  # m, sphere standing in for each vertebra's inertia (fixes HYOID's
 # inertias, which violate the triangle inequality: Iyy 0.085 > Ixx + Izz 0.043 kg m^2)
 SKULL_INERTIA_OS = (0.016622467216640176, 0.012027834454877118, 0.018125946523499817)  # HYOID
+# The head's centre of mass moved from HYOID's skull's (16.8 mm in front of, 65.2 mm above the
+# upper pitch hinge) to the cadaver one, 25.0 / 64.1 mm: Beier et al. 1979 (ONR report, 21
+# heads: 0.8 cm in front of the auditory meatus, 3.1 cm above the Frankfort plane) with the
+# OC-C2 centre of rotation of Chancey et al. 2007 (J Biomech 40:1953: 17.0 mm behind, 33.1 mm
+# below the meatus). x forward, z up in the head frame (m); the inertia, the ellipsoid, the
+# head_com site and a helmet's offset move with it.
+HEAD_COM_SHIFT = (0.0082, 0.0, -0.0011)
 AXIS_VEC = {"pitch": "0 1 0", "roll": "1 0 0", "yaw": "0 0 1"}
 BONE = 'rgba="0.9 0.85 0.7 1"'
 
@@ -348,7 +355,7 @@ def _bodies(L: Layout, sites: dict, helmet_mass: float) -> str:
     """The nested bodies of the chain (joints, inertias, geoms, sites, the helmet)."""
     chain, h, joints, axes_of, offset, frame = L.chain, L.h, L.joints, L.axes_of, L.offset, L.frame
     g = NO_CONTACT
-    skull_com = h.body_com["skull"] + offset
+    skull_com = h.body_com["skull"] + offset + np.array(HEAD_COM_SHIFT)
     si = HEAD_MASS / h.body_mass["skull"] * np.array(SKULL_INERTIA_OS)
     skull_inertia = np.array([si[0], si[2], si[1]])  # OpenSim y-up -> z-up
 

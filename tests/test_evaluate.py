@@ -296,7 +296,7 @@ def test_loss_fn_single_value_and_gradient(model, scenarios, objective, params_l
     """Differentiable path (reverse mode through two short rollouts; minutes on CPU)."""
     short = [s.truncated(0.15) for s in scenarios]
     spec = ParamSpec(
-        (Free("extensor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
+        (Free("flexor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
         rp.default_params(cocontraction=[0.2] * 5),
     )
     f = loss_fn_single(spec, model, short, objective, SETTINGS, with_aux=True)
@@ -317,7 +317,7 @@ def test_value_and_grad_batch_equals_one_set_at_a_time(model, scenarios, objecti
     finite gradient and does not disturb its batch-mate."""
     short = [s.truncated(0.15) for s in scenarios]
     spec = ParamSpec(
-        (Free("extensor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
+        (Free("flexor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
         rp.default_params(cocontraction=[0.2] * 5),
     )
     ev = make_evaluator(model, short, objective, SETTINGS)
@@ -342,7 +342,7 @@ def test_forward_mode_batch_gradient_matches_central_differences(model, scenario
     gradient beside a healthy one."""
     short = [s.truncated(0.15) for s in scenarios]
     spec = ParamSpec(
-        (Free("extensor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
+        (Free("flexor.kp", 0.1, 50.0, log=True), Free("passive_damping", 0.5, 2e3, log=True)),
         rp.default_params(cocontraction=[0.2] * 5),
     )
     ev = make_evaluator(model, short, objective, SETTINGS)

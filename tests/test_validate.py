@@ -209,6 +209,49 @@ def test_step_convergence_rows(result):
     assert row["value"] == pytest.approx(worst) and row["passed"] == (worst <= 0.05)
 
 
+@pytest.mark.skipif(default_nbdl_dir() is None, reason="NBDL data not available")
+def test_fitted_rows_rate_the_nbdl_fit_on_the_impacts_only(result):
+    """A plain ``validate`` also rates ``fitted_params()`` (the NBDL fit's own reflex) on the
+    NBDL runs and the T1 pulses, not on the paper's scenarios; the JSON records the set, and its
+    NBDL peaks are its own, not the default's."""
+    from mjx_rider import params as rp
+
+    doc = json.loads((result / "validation.json").read_text())
+    fitted = [r for r in doc["rows"] if r["params"] == "fitted"]
+    assert {r["case"] for r in fitted} == {"NBDL 8g frontal (1 runs)",
+                                          "NBDL 12g frontal (1 runs)", "stability"}
+    stab = {r["quantity"].split(":")[0] for r in fitted if r["case"] == "stability"}
+    assert stab == {"NBDL runs", "T1 half-sine pulses"}
+    assert doc["meta"]["fitted"] == json.loads(json.dumps(rp.to_dict(rp.fitted_params())))
+    nb = doc["details"]["nbdl"]
+    for name in {k.rsplit(" ", 1)[0] for k in nb}:
+        assert nb[f"{name} fitted"]["peak_deg"] != pytest.approx(nb[f"{name} default"]["peak_deg"])
+    assert "`fitted` (the NBDL runs and the T1 pulses only)" in (
+        result / "validation.md").read_text()
+
+
+def test_fitted_option_resolves_the_set(tmp_path):
+    """``validate --fitted``: unset, the shipped fit only for the shipped rider with its own
+    defaults; ``none``: no rows; a file: that file's parameters; a bad file: an InputError
+    that names it."""
+    from mjx_rider import params as rp
+    from mjx_rider.cli import fitted_set
+    from mjx_rider.csvio import InputError
+
+    p, src = fitted_set(None, None, "rider")
+    assert src == "fitted_params()"
+    assert float(p.reflex_boost) == float(rp.fitted_params().reflex_boost) > 0
+    assert fitted_set(None, "x.json", "rider") == (None, None)
+    assert fitted_set(None, None, "rider_helmet") == (None, None)
+    assert fitted_set("none", None, "rider") == (None, None)
+    f = tmp_path / "fit.json"
+    rp.save(f, rp.default_params(delay=0.031))
+    p, src = fitted_set(str(f), "x.json", "rider")
+    assert src == str(f) and float(p.delay) == pytest.approx(0.031)
+    with pytest.raises(InputError, match=r"missing\.json"):
+        fitted_set(str(tmp_path / "missing.json"), None, "rider")
+
+
 def test_passive_set_keeps_the_given_plant():
     """The passive rows of ``validate --params X`` run X's own plant: ``passive_params()`` with
     X's plant fields, the chin-chest contact and helmet included (until 2026-12-24 only the

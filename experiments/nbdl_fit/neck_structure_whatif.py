@@ -73,8 +73,9 @@ from mjx_rider.validation import dynamics  # noqa: E402
 HEAD_MASS = 4.5  # kg (models/README.md); for the damping ratio of the shear mode
 LOWER = '<joint name="neck_pitch" type="hinge" axis="0 1 0" pos="0 0 0"/>'
 UPPER = '<joint name="head_pitch"'
-HEAD_COM_X = 0.0168152  # m, the head's inertial pos x in rider.xml's head frame
-HEAD_COM_Z = 0.0651738  # m, and its z
+HEAD_COM_X = 0.0250152  # m, the head's inertial pos x in rider.xml's head frame (since 2026-12-25;
+# HYOID's 0.0168152 before: models/build_rider.HEAD_COM_SHIFT)
+HEAD_COM_Z = 0.0640738  # m, and its z (0.0651738 before)
 HEAD_COM = f'<inertial pos="{HEAD_COM_X} 0 {HEAD_COM_Z}"'
 _CONTACT = chin_contact.contact
 

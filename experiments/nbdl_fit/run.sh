@@ -15,7 +15,8 @@
 #   tune-physio   the physiological controller: the fitted delay and activation dynamics kept
 #   tune-paper-pitch  tune-paper with only the two pitch PIDs free (spec_tune_pitch.json) and the
 #                 roll PID taken from PAPER_ROLL (default: default_params()'s)
-#   (PAPER_FLAGS: extra controllers.py options for tune-paper, e.g. "--activation 0.01,0.04": the
+#   tune-paper-roll15  tune-paper with the roll loop's kp <= 15, ki <= 50 (spec_tune_roll15.json)
+#   (PAPER_FLAGS: extra controllers.py options for the tune-paper steps, e.g. "--activation 0.01,0.04": the
 #   paper ignored activation dynamics, so the fitted ones replaced by MuJoCo's defaults)
 #   validate      mjx_rider validate with the paper-tuned and the physiological parameters
 #
@@ -132,7 +133,9 @@ for s in "${steps[@]}"; do
     tune-recruit) tune_step tune-recruit recruit "$here/spec_tune_recruit.json" ;;
     tune-physio) tune_step tune-physio physio pid ;;
     tune-paper-pitch) tune_step tune-paper-pitch paper "$here/spec_tune_pitch.json" \
-        --roll "${PAPER_ROLL:-default}" ;;
+        --roll "${PAPER_ROLL:-default}" ${PAPER_FLAGS:-} ;;
+    tune-paper-roll15) tune_step tune-paper-roll15 paper "$here/spec_tune_roll15.json" \
+        ${PAPER_FLAGS:-} ;;
     validate)
       q=()
       [ "${QUICK:-0}" = 1 ] && q=(--quick)

@@ -59,6 +59,10 @@ class Config:
     quick: bool = False
     nbdl: Path | None = None
     params_source: str = "default_params()"  # what the "default" rows ran with (the header)
+    # the NBDL fit's own reflex (delay, activation dynamics, boost): rated on the NBDL runs and
+    # the T1 pulses only, as `fitted` rows (None: no such rows)
+    fitted: rp.RiderParams | None = None
+    fitted_source: str = "fitted_params()"
 
 
 class _Statics(NamedTuple):
@@ -87,12 +91,20 @@ def _f64(p):
     return jax.tree_util.tree_map(lambda x: jnp.asarray(np.asarray(x, np.float64)), p)
 
 
-def _parameter_sets(params: rp.RiderParams) -> dict:
+# the parameter set rated only on the impact batch (NBDL runs and T1 pulses)
+FITTED = "fitted"
+
+
+def _parameter_sets(params: rp.RiderParams, fitted: rp.RiderParams | None = None) -> dict:
     """``default``: ``params``; ``passive``: no controller, no activation, the same plant
-    (``rp.passive_of``: every plant field is ``params``' own). Until 2026-12-24 it was
+    (``rp.passive_of``: every plant field is ``params``' own); ``fitted`` (if given): the NBDL
+    fit's own parameters, its reflex included. Until 2026-12-24 ``passive`` was
     ``passive_params()`` with only the passive scales and strength copied: a ``--params``
     file's passive rows then ran with the code's default chin contact."""
-    return {"default": params, "passive": _f64(rp.passive_of(params))}
+    sets = {"default": params, "passive": _f64(rp.passive_of(params))}
+    if fitted is not None:
+        sets[FITTED] = _f64(fitted)
+    return sets
 
 
 def _timer(timings: dict, log):
@@ -138,8 +150,9 @@ def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dic
     impacts, cs = timed("impact batch (NBDL + pulses)", dynamics.run_batch, model, impact, sets,
                         dynamics.IMPACT_RECORD, displacement)
     timings["impact batch compile"] = cs
+    rest = {k: v for k, v in sets.items() if k != FITTED}  # the paper's cases: not the fit's
     paper, cs = timed("paper batch", dynamics.run_batch, model,
-                      dynamics.paper_scenarios(model, config.quick), sets,
+                      dynamics.paper_scenarios(model, config.quick), rest,
                       dynamics.PAPER_RECORD)
     timings["paper batch compile"] = cs
     per_run = {}
@@ -148,13 +161,14 @@ def _dynamics(model: RiderModel, config: Config, sets: dict, timed, timings: dic
             m = dynamics.nbdl_metrics(r, meas, model)
             per_run[(meas.name, label)] = {"severity": meas.severity, **m}
     conv = timed("step convergence (model's step and dt / 4)", dynamics.step_convergence,
-                 model, sets, config.quick)
+                 model, rest, config.quick)
     n = len(runs)
     stab = {}
     for label in sets:
         stab[("NBDL runs", label)] = [r.status for r in impacts[label][:n]]
         stab[("T1 half-sine pulses", label)] = [r.status for r in impacts[label][n:]]
-        stab[("paper scenarios", label)] = [r.status for r in paper[label]]
+        if label in paper:
+            stab[("paper scenarios", label)] = [r.status for r in paper[label]]
     return _Dynamics(nbdl_dir, runs, impact, impacts, paper, per_run, stab, conv)
 
 
@@ -171,7 +185,7 @@ def _dynamics_rows(d: _Dynamics, sets: dict, config: Config, details: dict) -> l
     for label in sets:
         rows += cases.nbdl_rows({k: v for k, v in d.per_run.items() if k[1] == label}, label)
     if not config.quick:
-        for label in sets:
+        for label in d.paper:
             rows += cases.paper_rows(d.paper[label], label)
             if label != "passive":
                 rows += cases.smoothness_rows(d.paper[label], label)
@@ -197,12 +211,17 @@ def _header(model: RiderModel, params, config: Config, d: _Dynamics, timings: di
             "model": str(model.path.name), "quick": config.quick,
             "nbdl_dir": str(d.nbdl_dir) if d.nbdl_dir else None, "params": rp.to_dict(params),
             "params_source": config.params_source,
+            **({"fitted": rp.to_dict(config.fitted), "fitted_source": config.fitted_source}
+               if config.fitted is not None else {}),
             "timings_s": timings, "environment": env}
     head = (f"# mjx-rider validate ({meta['date_utc']}, {env['hostname']}, "
             f"{env['devices'].get('backend', '?')}; model {meta['model']}"
             f"{', quick' if config.quick else ''})\n\nParameters: rows marked `default` ran with "
             f"{config.params_source}; `passive`: no controller and no activation, the same "
-            "plant (strength and passive-neck scales).")
+            "plant (strength and passive-neck scales)."
+            + (f" `fitted` (the NBDL runs and the T1 pulses only): {config.fitted_source}, the "
+               "neck fitted to the NBDL calibration runs with its own reflex (neural delay, "
+               "activation dynamics, reflex boost)." if config.fitted is not None else ""))
     return meta, head
 
 
@@ -238,7 +257,7 @@ def run(model: RiderModel, params: rp.RiderParams, out: Path, config: Config = C
 
     t_start = time.perf_counter()
     timings, details = {}, {}
-    sets = _parameter_sets(params)
+    sets = _parameter_sets(params, config.fitted)
     timed = _timer(timings, log)
     s, rows = _statics(model, params, config, timed, details)
     d = _dynamics(model, config, sets, timed, timings, log)

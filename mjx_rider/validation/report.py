@@ -128,10 +128,15 @@ def plot_statics(out: Path, strength: dict, rom: dict, yaw: dict) -> list[str]:
     return files
 
 
+# the NBDL figures' parameter sets (validation._parameter_sets)
+COLORS = {"default": "tab:blue", "passive": "tab:red", "fitted": "tab:purple"}
+LEGEND = {"default": "model, active (validate's parameters)", "passive": "model, passive",
+          "fitted": "model, the NBDL fit's own reflex"}
+
+
 def plot_nbdl(out: Path, per_run: dict) -> list[str]:
     plt = _plt()
     fig, axs = plt.subplots(1, 2, figsize=(12, 4), sharey=True)
-    colors = {"default": "tab:blue", "passive": "tab:red"}
     for ax, sev in zip(axs, ("8g", "12g")):
         seen = set()
         for (_, label), r in per_run.items():
@@ -143,10 +148,9 @@ def plot_nbdl(out: Path, per_run: dict) -> list[str]:
                 seen.add("volunteers")
             elif label == "default":
                 ax.plot(t, r["measured_pitch"], color="0.5", lw=0.8)
-            lab = None if label in seen else (
-                "model, passive" if label == "passive" else "model, active (validate's parameters)")
+            lab = None if label in seen else LEGEND.get(label, f"model, {label}")
             seen.add(label)
-            ax.plot(t, r["model_pitch"], color=colors.get(label, "k"), lw=0.8, label=lab)
+            ax.plot(t, r["model_pitch"], color=COLORS.get(label, "k"), lw=0.8, label=lab)
         pk, tm = T.NBDL_PEAK[sev]
         ax.add_patch(plt.Rectangle((1e3 * tm.lo, pk.lo), 1e3 * (tm.hi - tm.lo), pk.hi - pk.lo,
                                    color="tab:green", alpha=0.25, label="volunteers' peaks"))
@@ -167,7 +171,6 @@ def _plot_nbdl_displacement(out: Path, per_run: dict) -> str:
     """Head displacement relative to T1 (x, z) of every NBDL run, model against volunteer."""
     plt = _plt()
     fig, axs = plt.subplots(2, 2, figsize=(12, 7), sharex=True)
-    colors = {"default": "tab:blue", "passive": "tab:red"}
     for j, sev in enumerate(("8g", "12g")):
         for i, ch in enumerate(("x", "z")):
             ax, seen = axs[i, j], set()
@@ -179,10 +182,9 @@ def _plot_nbdl_displacement(out: Path, per_run: dict) -> str:
                     ax.plot(t, r[f"measured_{ch}_mm"], color="0.5", lw=0.8,
                             label=None if "volunteers" in seen else "volunteers")
                     seen.add("volunteers")
-                lab = None if label in seen else (
-                    "model, passive" if label == "passive" else "model, active")
+                lab = None if label in seen else LEGEND.get(label, f"model, {label}")
                 seen.add(label)
-                ax.plot(t, r[f"model_{ch}_mm"], color=colors.get(label, "k"), lw=0.8, label=lab)
+                ax.plot(t, r[f"model_{ch}_mm"], color=COLORS.get(label, "k"), lw=0.8, label=lab)
             ax.set_title(f"NBDL {sev}: head - T1, {ch} (mm, {'forward' if ch == 'x' else 'up'})",
                          fontsize=10)
             ax.grid(alpha=0.3)
