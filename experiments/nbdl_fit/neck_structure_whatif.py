@@ -23,8 +23,11 @@ calibrated passive curves, strengths and contact as they are):
 * ``head COM`` (``--head-com``, none by default): the head's centre of mass moved along the
   head frame's z (down for negative values; ``DX:DZ`` moves it forward by DX too), alone and
   with each lower hinge: a lever of the
-  deceleration's flexing moment about the hinges (the shipped centre of mass, HYOID's skull
-  scaled, sits 66 mm above and 17 mm in front of the upper pitch hinge).
+  deceleration's flexing moment about the hinges. The shifts are from the shipped centre of
+  mass: since 2026-12-25 the cadaver one, 64.1 mm above and 25.0 mm in front of the upper pitch
+  hinge (``models/build_rider.HEAD_COM_SHIFT``); the tables of ``head_com`` and
+  ``head_com_cadaver`` in ``experiments/results/nbdl_fit/`` were made from HYOID's, 65.2 / 16.8
+  mm (``--head-com=0.0082:-0.0011`` there is the cadaver one).
 
 * ``--chain v4_c1yaw`` (separately): the 9-dof chain of ``models/build_rider.CHAINS``, with two
   lower bodies (C7..C5 and C4..C2) that can bend against each other, each lower curve of
