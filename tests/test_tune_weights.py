@@ -71,3 +71,27 @@ def test_combine_skips_zero_weights():
     np.testing.assert_allclose(f("beat"), r.mean(1) + 10 * np.maximum(r - 1, 0).sum(1))
     with pytest.raises(InputError, match="combine must be one of mean, worst, beat"):
         f("max")
+
+
+@pytest.mark.parametrize(("argv", "relative"),
+                         [([], None), (["--zn-relative"], "mean"),
+                          (["--zn-relative", "worst"], "worst"),
+                          (["--zn-relative", "beat", "--start-from-zn"], "beat")])
+def test_zn_relative_option_parses(argv, relative):
+    """``--zn-relative`` alone is the mean (as before the modes); a mode word selects it; the
+    option does not swallow the next flag."""
+    from tuning.cli import build_parser
+
+    a = build_parser().parse_args(["tune", "--scenarios", "sled", "--out", "x", *argv])
+    assert a.zn_relative == relative
+    if "--start-from-zn" in argv:
+        assert a.start_from_zn
+
+
+def test_zn_relative_rejects_an_unknown_mode(capsys):
+    from tuning.cli import build_parser
+
+    with pytest.raises(SystemExit):
+        build_parser().parse_args(["tune", "--scenarios", "sled", "--out", "x", "--zn-relative",
+                                   "max"])
+    assert "invalid choice: 'max'" in capsys.readouterr().err
