@@ -221,7 +221,11 @@ def default_params(**overrides) -> RiderParams:
     ``overrides`` (field=value) replace fields; concrete values are checked against
     :data:`BOUNDS` (``InputError``), traced ones (inside jit/vmap/grad) are not.
     """
-    p = _defaults()
+    return _overridden(_defaults(), overrides)
+
+
+def _overridden(p: RiderParams, overrides: dict) -> RiderParams:
+    """``p`` with ``overrides`` (field=value) in place, concrete values checked (:data:`BOUNDS`)."""
     if not overrides:
         return p
     p = p._replace(**{k: _as_leaf(p, k, v) for k, v in overrides.items()})
@@ -272,12 +276,7 @@ def fitted_params(**overrides) -> RiderParams:
     bracing and startle, not a published model), and it was fitted to 8-12 g impacts only.
     ``overrides`` as in :func:`default_params`.
     """
-    p = _defaults()._replace(**_fitted_reflex())
-    if not overrides:
-        return p
-    p = p._replace(**{k: _as_leaf(p, k, v) for k, v in overrides.items()})
-    _check(p, overrides)
-    return p
+    return _overridden(_defaults()._replace(**_fitted_reflex()), overrides)
 
 
 def _passive_off() -> dict:

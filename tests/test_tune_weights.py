@@ -95,3 +95,16 @@ def test_zn_relative_rejects_an_unknown_mode(capsys):
         build_parser().parse_args(["tune", "--scenarios", "sled", "--out", "x", "--zn-relative",
                                    "max"])
     assert "invalid choice: 'max'" in capsys.readouterr().err
+
+
+def test_tune_rejects_a_combine_mode_without_the_zn_ratios():
+    """``TuneConfig(zn_combine=...)`` other than the mean needs ``zn_relative`` (the modes
+    compare ratios to ZN with 1), and an unknown mode is named; both before any rollout."""
+    from mjx_rider.csvio import InputError
+    from tuning.tune import TuneConfig, tune
+
+    obj = Objective({"upright_rms": 1.0})
+    with pytest.raises(InputError, match="needs zn_relative"):
+        tune(None, [], None, obj, TuneConfig(zn_combine="beat"))
+    with pytest.raises(InputError, match="combine must be one of mean, worst, beat, got 'max'"):
+        tune(None, [], None, obj, TuneConfig(zn_relative=True, zn_combine="max"))

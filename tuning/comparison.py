@@ -53,12 +53,12 @@ def comparison_markdown(comp: dict) -> str:
     w = comp.get("scenario_weights")
     ws = "" if w is None else ", ".join(
         f"{n} {x:.3g}" for n, x in zip(comp["scenarios"], w, strict=True))
-    mean = "mean over scenarios" if w is None else (
-        f"the worst over scenarios of objective / ZN's objective, weights {ws}"
-        if comp.get("combine") == "worst" else
-        f"the mean over scenarios of objective / ZN's objective plus 10 x each ratio's excess "
-        f"over 1, weights {ws}" if comp.get("combine") == "beat" else
-        f"scenarios weighted by 1 / ZN's objective, mean weight 1: {ws}")
+    how = {"worst": "the worst over scenarios of objective / ZN's objective, weights",
+           "beat": "the mean over scenarios of objective / ZN's objective plus 10 x each "
+                   "ratio's excess over 1, weights"}
+    mean = "mean over scenarios" if w is None else " ".join(
+        [how.get(comp.get("combine"), "scenarios weighted by 1 / ZN's objective, mean weight 1:"),
+         ws])
     lines = [
         f"# Tuned ({comp['method']}) vs Ziegler-Nichols", "",
         f"Objective: `{comp['objective_text']}` ({mean}: ZN "

@@ -100,6 +100,13 @@ COMBINE = ("mean", "worst", "beat")
 BEAT_PENALTY = 10.0
 
 
+def check_combine(combine: str, what: str) -> None:
+    """An ``InputError`` naming ``what`` unless ``combine`` is one of :data:`COMBINE`."""
+    if combine not in COMBINE:
+        raise InputError(f"{what}: combine must be one of {', '.join(COMBINE)}, "
+                         f"got {combine!r}")
+
+
 def scenario_loss(per, w: np.ndarray, combine: str = "mean"):
     """The loss over the scenarios (last axis), scenarios of weight 0 skipped (no 0 * inf):
 
@@ -110,6 +117,7 @@ def scenario_loss(per, w: np.ndarray, combine: str = "mean"):
       1: with those weights, the mean ratio to the baseline, penalised wherever a scenario is
       worse than the baseline (every scenario keeps its pull, unlike ``worst``).
     """
+    check_combine(combine, "scenario loss")
     keep = np.flatnonzero(w > 0)
     if combine == "mean":
         ww = jnp.asarray(w[keep] / w[keep].sum(), per.dtype)
@@ -117,10 +125,7 @@ def scenario_loss(per, w: np.ndarray, combine: str = "mean"):
     r = per[..., keep] * jnp.asarray(w[keep], per.dtype)
     if combine == "worst":
         return jnp.max(r, axis=-1)
-    if combine == "beat":
-        return jnp.mean(r, axis=-1) + BEAT_PENALTY * jnp.sum(jnp.maximum(r - 1.0, 0.0), axis=-1)
-    raise InputError(f"scenario loss: combine must be one of {', '.join(COMBINE)}, "
-                     f"got {combine!r}")
+    return jnp.mean(r, axis=-1) + BEAT_PENALTY * jnp.sum(jnp.maximum(r - 1.0, 0.0), axis=-1)
 
 
 def _objective_reduce(batch: Batch, objective: Objective, smooth: bool, metrics: bool,
@@ -254,9 +259,7 @@ def make_evaluator(
         missing = [i.name for i, r in zip(batch.infos, refs, strict=True) if r is None]
         raise InputError(f"objective has tracking terms but no reference for: {missing}")
     w = _check_weights(weights, batch.infos)
-    if combine not in COMBINE:
-        raise InputError(f"evaluator: combine must be one of {', '.join(COMBINE)}, "
-                         f"got {combine!r}")
+    check_combine(combine, "evaluator")
     tracked = any(r is not None for r in refs)
     reduce = _objective_reduce(batch, objective, smooth, metrics, traces, tracked)
     return Evaluator(batch, objective, refs, w, smooth, options, reduce, combine)

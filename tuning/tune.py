@@ -43,7 +43,7 @@ from mjx_rider.provenance import json_clean
 from mjx_rider.scenarios import Scenario
 from tuning import comparison
 from tuning.driver import RunConfig
-from tuning.evaluate import COMBINE, make_evaluator
+from tuning.evaluate import check_combine, make_evaluator
 from tuning.objectives import Objective
 from tuning.runlog import RunDir
 from tuning.search import SearchConfig, search
@@ -220,6 +220,10 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
         raise InputError(f"tune: unknown method {method!r}; use one of {', '.join(METHODS)}")
     if objective.needs_reference:
         raise InputError("tune: tracking terms need measured trials; use `mjx-rider fit`")
+    check_combine(config.zn_combine, "tune: --zn-relative")
+    if config.zn_combine != "mean" and not config.zn_relative:
+        raise InputError(f"tune: zn_combine {config.zn_combine!r} combines the ratios to ZN; it "
+                         "needs zn_relative (--zn-relative MODE)")
     names = [s.name for s in scenarios]
     rd = run.run_dir
     if rd is not None:
@@ -229,8 +233,6 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
         run = dataclasses.replace(run, run_dir=rd)
     zn_params, zn_dict = baseline(model, spec.base, config.zn, rd, run.resume, log)
     weights, combine = None, config.zn_combine
-    if combine not in COMBINE:
-        raise InputError(f"tune: --zn-relative {combine!r}: use one of {', '.join(COMBINE)}")
     if config.zn_relative:
         raw = combine != "mean"  # worst / beat compare each ratio with 1
         weights = zn_weights(model, scenarios, objective, settings, zn_params, normalise=not raw)
