@@ -120,6 +120,36 @@ def detrended_peak_to_peak(x, w, t):
     return wmax(r, w) + wmax(-r, w)
 
 
+def steady_swings(out, windows, t_offset=0.0, steady: float = 0.5) -> jax.Array:
+    """(K, C) :func:`detrended_peak_to_peak` of each activation channel (``CHANNELS``: the
+    groups, then the roller sides) over the last ``steady`` s of each of the K ``windows``
+    (``(start, end)`` pairs of scenario time ``t_offset + out.t``, both ends included; a
+    scenario's are ``scenarios.steady_windows``): how far each channel swings about its
+    straight line where the rider should hold still. A limit cycle of any period up to about
+    the window's length shows here at its full peak to peak; a settled or steadily drifting
+    activation gives ~0. The validation's oscillation rows and the ``activation_swing``
+    objective term read it. NaN for a window without samples."""
+    a = jnp.concatenate([out.activation, out.activation_side], axis=-1)
+    ts = out.t + t_offset
+    rows = []
+    for lo, hi in windows:
+        w = window(out, float(lo), t_offset, ts <= float(hi) + T_TOL)  # [lo, hi]
+        ws = steady_window(out, w, steady)
+        rows.append(jax.vmap(detrended_peak_to_peak, in_axes=(1, None, None))(a, ws, out.t))
+    if not rows:
+        return jnp.zeros((0, a.shape[-1]), a.dtype)
+    return jnp.stack(rows)
+
+
+def swing_excess(out, windows, t_offset=0.0, steady: float = 0.5,
+                 cap: float = 0.04) -> jax.Array:
+    """How far the largest of :func:`steady_swings` (any window, any channel) exceeds ``cap``
+    (>= 0; 0 without windows; a window without samples does not count)."""
+    s = steady_swings(out, windows, t_offset, steady)
+    worst = jnp.max(jnp.where(jnp.isfinite(s), s, 0.0), initial=0.0)
+    return jnp.maximum(worst - cap, 0.0)
+
+
 def period_two(x) -> jax.Array:
     """The largest period-2 (step-to-step alternating) component of ``x`` (n, ...) along axis
     0: ``max_k |x_k - (x_{k-1} + 2 x_k + x_{k+1}) / 4|``. A pure alternation ``A (-1)^k`` gives

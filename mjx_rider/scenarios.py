@@ -185,6 +185,16 @@ class Scenario:
 # ---- building blocks (also of mjx_rider.measured_scenarios) ---------------------------------
 
 
+def steady_windows(scenario: Scenario, steady: float = 0.5) -> list[tuple[float, float, str]]:
+    """``(start, end, label)`` (scenario time) of the steady windows of a scenario: the last
+    ``steady`` s at rest before the event (the lead-in, if the scenario has one), then each of
+    its ``phases``. Whoever rates them reads the last ``steady`` s of each (the validation's
+    smoothness rows, the ``activation_swing`` objective term: ``metrics.steady_swings``)."""
+    t0 = float(scenario.t[0])
+    windows = [(max(t0, -steady), 0.0, "at rest before")] if t0 < 0 else []
+    return windows + [(a, b, label) for a, b, label in scenario.phases]
+
+
 def _clip_phases(phases, t_end: float) -> tuple:
     """Phases cut at ``t_end`` (those starting after it dropped)."""
     t_end = round(t_end, 9)

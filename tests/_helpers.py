@@ -133,3 +133,12 @@ def load_experiment(name: str, module_name: str | None = None):
     mod = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(mod)
     return mod
+
+
+def swing_numpy(t, x, lo, hi, steady):
+    """Peak to peak of x about its least-squares line over the last ``steady`` s of [lo, hi),
+    by numpy: the oracle of metrics.steady_swings."""
+    sel = (t >= lo - 1e-9) & (t < hi - 1e-12)
+    sel &= t >= t[sel].max() - steady + 1e-9
+    r = x[sel] - np.polyval(np.polyfit(t[sel], x[sel], 1), t[sel])
+    return r.max() - r.min()

@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from _helpers import jit_rollout
+from _helpers import jit_rollout, swing_numpy
 
 from mjx_rider import model as M
 from mjx_rider import params as rp
@@ -127,6 +127,7 @@ def loop_reference(model, scenarios, objective, params_list):
     status = np.zeros_like(per, dtype=int)
     metrics = {}
     heads = {}
+    swings = np.zeros_like(per)  # numpy's, from the recorded series (_helpers.swing_numpy)
     for i, p in enumerate(params_list):
         for m, s in enumerate(scenarios):
             r = f(p, s.padded(steps).drive())
@@ -135,9 +136,15 @@ def loop_reference(model, scenarios, objective, params_list):
             st = int(r.status) if int(r.fail_step) < s.steps else 0
             per[i, m] = float(objective(out, st, t_offset=s.t[0], smooth=False))
             status[i, m] = st
-            for k, v in objective.report(out, st, t_offset=s.t[0]).items():
+            win = [(a, b) for a, b, _ in sc.steady_windows(s)]
+            for k, v in objective.report(out, st, t_offset=s.t[0], windows=win).items():
                 metrics.setdefault(k, np.zeros_like(per))[i, m] = float(v)
+            t = np.asarray(out.t) + s.t[0]
+            acts = np.concatenate([out.activation, out.activation_side], axis=1)
+            swings[i, m] = max(swing_numpy(t, acts[:, c], a, b, 0.5)
+                               for a, b in win for c in range(acts.shape[1]))
             heads[i, m] = np.asarray(out.head)
+    metrics["numpy_swing"] = swings
     return per, status, metrics, heads
 
 
@@ -162,10 +169,16 @@ def test_equals_loop_of_single_rollouts(chunked, loop_reference):
         "effort",
         "peak_activation.flexor",
         "steady_activation.roll_left",
+        "steady_swing",
     ):
         np.testing.assert_allclose(
             chunked.metrics[k][[0, 2]], metrics[k][[0, 2]], rtol=1e-9, atol=1e-12, err_msg=k
         )
+    # the steady swing (validate's oscillation measure, the activation_swing term) against
+    # numpy's detrended peak to peak of the same samples; two windows: rest before, the phase
+    np.testing.assert_allclose(chunked.metrics["steady_swing"][[0, 2]],
+                               metrics["numpy_swing"][[0, 2]], rtol=1e-7, atol=1e-10)
+    assert np.all(metrics["numpy_swing"][[0, 2]] > 0)
     # traces=True: each world's recorded series, its own samples first (then the padded tail)
     for (i, m), h in heads.items():
         if i != 1:

@@ -5,6 +5,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from _helpers import swing_numpy
 
 from mjx_rider.csvio import InputError
 from mjx_rider.model import GROUPS
@@ -234,7 +235,54 @@ def test_activation_ripple_closed_form():
         outputs(np.zeros(n), activation=sine, dt=dt), 0) == pytest.approx(cyc)
 
 
+def test_activation_swing_sees_a_slow_cycle_in_a_steady_window_only():
+    """The swing term against numpy's detrended peak to peak (np.polyfit) over the last 0.5 s
+    of each window: a 4 Hz roller cycle of 0.12 p-p in a held phase costs 0.12 - cap; the same
+    cycle during the transient before the phase's last 0.5 s, a steady drift, and a fast rise
+    cost nothing; the lead-in's rest window counts whatever t_from."""
+    dt, t_offset = 0.005, -1.0
+    n = 1000  # scenario time -1 .. 4 s
+    t = np.arange(n) * dt + t_offset
+    windows = ((-0.5, 0.0), (0.0, 2.0), (2.0, 4.0))  # rest before, two phases
+    cyc = 0.06 * np.sin(2 * np.pi * 4.0 * t)
+    side = np.zeros((n, 2))
+    side[:, 1] = 0.2 + np.where((t >= 1.5) & (t < 2.0), cyc, 0.0)  # late in phase 1
+    act = np.zeros((n, len(GROUPS)))
+    act[:, 0] = np.where(t < 2.0, 0.1, 0.1 + 0.05 * (t - 2.0))  # drift in phase 2
+    act[:, 1] = np.clip((t - 2.0) / 0.2, 0.0, 1.0) * 0.5  # a quick rise at 2 s
+    out = outputs(np.zeros(n), activation=act, side=side, dt=dt)
+    sw = np.asarray(objectives.metrics.steady_swings(out, windows, t_offset, 0.5))
+    chans = np.concatenate([act, side], axis=1)
+    expect = np.array([[swing_numpy(t, chans[:, c], lo, hi, 0.5) for c in range(7)]
+                       for lo, hi in windows])
+    np.testing.assert_allclose(sw, expect, atol=1e-9)
+    assert 0.118 < sw[1, -1] < 0.15  # the cycle whole (the line's tilt adds a little)
+    assert np.max(sw[2]) < 0.02 and np.max(sw[0]) < 1e-9  # the drift's line absorbs it
+    obj = Objective({"activation_swing": 1.0}, t_from=0.0)
+    got = float(obj(out, 0, t_offset=t_offset, smooth=False, windows=windows))
+    assert got == pytest.approx(np.max(expect) - 0.04, rel=1e-9)
+    assert float(Objective({"activation_swing": 1.0}, swing_cap=0.2)(
+        out, 0, t_offset=t_offset, windows=windows)) == 0.0
+    # the same cycle one second earlier (in phase 1's transient, before its last 0.5 s): free
+    early = side.copy()
+    early[:, 1] = 0.2 + np.where((t >= 0.5) & (t < 1.0), cyc, 0.0)
+    out_early = outputs(np.zeros(n), activation=act, side=early, dt=dt)
+    assert float(obj(out_early, 0, t_offset=t_offset, windows=windows)) == 0.0
+    # at rest in the lead-in (outside t_from's window): counted
+    rest = side.copy()
+    rest[:, 1] = 0.2 + np.where(t < 0.0, cyc, 0.0)
+    out_rest = outputs(np.zeros(n), activation=act, side=rest, dt=dt)
+    assert float(obj(out_rest, 0, t_offset=t_offset, windows=windows)) == pytest.approx(
+        swing_numpy(t, rest[:, 1], -0.5, 0.0, 0.5) - 0.04, rel=1e-9)
+    with pytest.raises(ValueError, match="steady windows"):
+        obj(out, 0, t_offset=t_offset)
+    with pytest.raises(InputError, match="swing_cap"):
+        Objective({"activation_swing": 1.0}, swing_cap=0.0)
+    assert float(obj(out, 0, t_offset=t_offset, windows=())) == 0.0  # no windows, nothing
+
+
 ALL_TERMS = {k: 1.0 for k in objectives.TERMS}
+WINDOWS = ((0.0, 0.3),)
 
 
 @pytest.mark.parametrize("pitch", [np.zeros(300), 4 * np.sin(2 * np.pi * T[:300] / 0.1)])
@@ -245,12 +293,13 @@ def test_finite_gradients_of_every_gradient_path_term(pitch):
 
     def loss(head, act):
         out = outputs(pitch)._replace(head=head, activation=act)
-        return obj(out, 0, ref, smooth=True)
+        return obj(out, 0, ref, smooth=True, windows=WINDOWS)
 
     base = outputs(pitch, activation=[0.8, 0.1, 0, 0, 0])
     for k, w in ALL_TERMS.items():  # each term alone
         o = Objective({k: w}, t_from=None)
-        g = jax.grad(lambda h, o=o: o(base._replace(head=h), 0, ref, smooth=True))(base.head)
+        g = jax.grad(lambda h, o=o: o(base._replace(head=h), 0, ref, smooth=True,
+                                      windows=WINDOWS))(base.head)
         assert np.all(np.isfinite(np.asarray(g))), k
     gh, ga = jax.grad(loss, argnums=(0, 1))(base.head, base.activation)
     assert np.all(np.isfinite(np.asarray(gh))) and np.all(np.isfinite(np.asarray(ga)))

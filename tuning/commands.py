@@ -183,8 +183,10 @@ TUNE_EXAMPLES = """examples:
   mjx-rider tune --scenarios sled --duration 3 --out runs/quick     (first 3 s only)
   mjx-rider tune ... --out runs/tune1 --resume                        (continue a killed run)
 objective terms (tuning.objectives): upright_rms, upright_peak (deg), effort, settling_time (s),
-  activation_bound, activation_rate (1/s), activation_ripple; gains are in activation per rad
-  (kp), per rad s (ki), s per rad (kd).
+  activation_bound, activation_rate (1/s), activation_ripple, activation_swing (the largest
+  swing of any group about its line in the last 0.5 s at rest and of each phase, above 0.04
+  p-p: validate's oscillation rows); gains are in activation per rad (kp), per rad s (ki),
+  s per rad (kd).
 """
 
 FIT_EXAMPLES = """examples:

@@ -41,6 +41,8 @@ def metrics_rows(names, ev_result, index: int) -> dict:
             "peak_roll_deg": float(mets["peak_roll_deg"][index, m]),
             "peak_activation": peaks.get(g_max, math.nan) if g_max else math.nan,
             "peak_activation_group": g_max,
+            "steady_swing": float(mets["steady_swing"][index, m]) if "steady_swing" in mets
+            else math.nan,
             "status": int(ev_result.status[index, m]),
         }
     return rows
@@ -66,8 +68,9 @@ def comparison_markdown(comp: dict) -> str:
         "columns are unweighted.", "",
         f"Paper on ZN: {PAPER_ZN}.", "",
         "| scenario | objective ZN | objective ours | peak dev. ZN (deg) | peak dev. ours (deg) "
-        "| peak act. ZN | peak act. ours | paper (active model) |",
-        "|---|---|---|---|---|---|---|---|",
+        "| peak act. ZN | peak act. ours | steady swing ZN | steady swing ours "
+        "| paper (active model) |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for n, r in comp["scenarios"].items():
         zn, us = r["zn"], r["ours"]
@@ -79,10 +82,15 @@ def comparison_markdown(comp: dict) -> str:
 
         lines.append(
             f"| {n} | {f(zn['objective'])} | {f(us['objective'])} | {f(zn['peak_tilt_deg'])} | "
-            f"{f(us['peak_tilt_deg'])} | {act(zn)} | {act(us)} | {r['paper']} |")
+            f"{f(us['peak_tilt_deg'])} | {act(zn)} | {act(us)} | "
+            f"{f(zn.get('steady_swing', math.nan))} | {f(us.get('steady_swing', math.nan))} | "
+            f"{r['paper']} |")
     lines += ["", "Peak deviation: max tilt of the head from upright (sqrt(pitch^2 + roll^2)) "
               "in the objective's window; peak activation: largest group-mean activation "
-              "(its group). Status other than ok marks a failed world (objective inf)."]
+              "(its group); steady swing: the largest peak to peak of any group or roller "
+              "side about its straight line over the last 0.5 s at rest before the event and "
+              "of each phase (`mjx-rider validate`'s oscillation rows ask <= 0.05). Status "
+              "other than ok marks a failed world (objective inf)."]
     return "\n".join(lines) + "\n"
 
 

@@ -37,7 +37,7 @@ from mjx_rider.batch import (
 from mjx_rider.csvio import InputError
 from mjx_rider.model import RiderModel
 from mjx_rider.params import RiderParams
-from mjx_rider.scenarios import Scenario
+from mjx_rider.scenarios import Scenario, steady_windows
 from tuning.gradient import value_and_grad
 from tuning.objectives import Objective, Reference
 
@@ -128,6 +128,13 @@ def scenario_loss(per, w: np.ndarray, combine: str = "mean"):
     return jnp.mean(r, axis=-1) + BEAT_PENALTY * jnp.sum(jnp.maximum(r - 1.0, 0.0), axis=-1)
 
 
+def windows(batch: Batch, m: int, objective: Objective) -> tuple:
+    """Scenario ``m``'s steady windows (``scenarios.steady_windows``) as ``(start, end)``
+    pairs: what the objective's ``activation_swing`` rates."""
+    return tuple((a, b) for a, b, _ in steady_windows(batch.scenarios[m],
+                                                        objective.steady_window))
+
+
 def _objective_reduce(batch: Batch, objective: Objective, smooth: bool, metrics: bool,
                       traces: bool, tracked: bool):
     """The per-world ``reduce`` of an evaluator (one function object: one compile)."""
@@ -135,9 +142,11 @@ def _objective_reduce(batch: Batch, objective: Objective, smooth: bool, metrics:
 
     def objective_and_metrics(m, out, status, ref):
         t0 = batch.infos[m].t0
-        val = {"loss": objective(out, status, ref, t_offset=t0, smooth=smooth)}
+        val = {"loss": objective(out, status, ref, t_offset=t0, smooth=smooth,
+                                 windows=windows(batch, m, objective))}
         if metrics:
-            rep = objective.report(out, status, ref, t_offset=t0)
+            rep = objective.report(out, status, ref, t_offset=t0,
+                                   windows=windows(batch, m, objective))
             if tracked and ref is None:  # same keys for every scenario
                 rep.update({k: jnp.full((), jnp.nan, out.head.dtype) for k in _TRACKING_KEYS})
             val["metrics"] = rep
@@ -292,7 +301,8 @@ def _core(spec, batch: Batch, objective, w, penalty, report_inf, combine="mean")
     mx = rollout.put_model(batch.model)
 
     def per_world(m, out, status, ref):
-        return objective(out, status, ref, t_offset=batch.infos[m].t0, smooth=True)
+        return objective(out, status, ref, t_offset=batch.infos[m].t0, smooth=True,
+                         windows=windows(batch, m, objective))
 
     def core(z, drives, references):  # the model closed over (mjx_rider.batch)
         per, status, _ = batch.reduced(mx, spec.to_params(z), drives, references, per_world)

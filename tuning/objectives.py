@@ -15,6 +15,13 @@ the reports use the same functions), with the smooth surrogate used on the gradi
   head by a fast limit cycle of its muscles (upright_rms and effort barely see it).
 * ``activation_ripple``: ``metrics.activation_ripple``: RMS of the activations' fast part (each
   minus its 50 ms low-pass): the limit cycle without the cost of a quick, smooth response.
+* ``activation_swing``: ``metrics.swing_excess``: how far the largest swing of any group or
+  roller side about its straight line, over the last ``steady_window`` s at rest before the
+  event and of each of the scenario's phases (``metrics.steady_swings``, the measure of
+  ``mjx-rider validate``'s oscillation rows), exceeds ``swing_cap`` (p-p, default 0.04, under
+  the rows' 0.05). It sees a limit cycle of any period up to the window's length, which the
+  50 ms ripple term misses when it is slow or small; 0 for a smooth set. The windows are the
+  scenario's (``scenarios.steady_windows``; the evaluator passes them), whatever ``t_from``.
 * ``activation_bound``: ``metrics.activation_excess`` over ``cap`` (default 0.8: sustained
   activation above ~80 % of maximum is not physiological for neck muscles); C1.
 * ``tracking_rms``: RMS (deg) of computed minus measured pitch/roll over the reference window,
@@ -67,6 +74,7 @@ __all__ = [
     "activation_bound",
     "activation_rate",
     "activation_ripple",
+    "activation_swing",
     "as_reference",
     "effort",
     "make_reference",
@@ -91,6 +99,7 @@ TERMS = (
     "activation_bound",
     "activation_rate",
     "activation_ripple",
+    "activation_swing",
     "tracking_rms",
     "tracking_peak",
     "tracking_peak_time",
@@ -117,6 +126,7 @@ settling_time = metrics.settling_time
 activation_bound = metrics.activation_excess
 activation_rate = metrics.activation_rate
 activation_ripple = metrics.activation_ripple
+activation_swing = metrics.swing_excess
 Reference = metrics.Reference
 make_reference = metrics.make_reference
 as_reference = metrics.as_reference
@@ -152,7 +162,8 @@ class Objective:
     window in scenario time (s; None = all samples). ``band`` (deg) of ``settling_time``, ``cap``
     of ``activation_bound``, ``peak_temperature`` / ``settle_temperature`` (deg) of the smooth
     surrogates, ``steady_window`` (s, the last part of the window) for the steady activation of
-    ``report``, ``rest_cap`` of ``onset_activation``.
+    ``report`` and of ``activation_swing``, ``rest_cap`` of ``onset_activation``,
+    ``swing_cap`` of ``activation_swing``.
     """
 
     terms: dict[str, float]
@@ -163,6 +174,7 @@ class Objective:
     settle_temperature: float = 0.25
     steady_window: float = 0.5
     rest_cap: float = metrics.REST_CAP
+    swing_cap: float = 0.04
     _active: tuple = field(init=False, repr=False)
 
     def __post_init__(self):
@@ -175,7 +187,7 @@ class Objective:
             if not (isinstance(v, (int, float)) and np.isfinite(v) and v >= 0):
                 raise InputError(f"objective: weight of {k} must be a finite number >= 0, "
                                  f"got {v!r}")
-        for k in ("peak_temperature", "settle_temperature", "band"):
+        for k in ("peak_temperature", "settle_temperature", "band", "swing_cap"):
             if not getattr(self, k) > 0:
                 raise InputError(f"objective: {k} must be > 0, got {getattr(self, k)!r}")
         object.__setattr__(
@@ -195,8 +207,11 @@ class Objective:
         return time_weights(outputs, self.t_from, t_offset, mask)
 
     def term_values(self, outputs: Outputs, reference: Reference | None = None, *,
-                    t_offset=0.0, mask=None, smooth: bool = True) -> dict[str, jax.Array]:
-        """Each weighted term's (unweighted) value, no failure handling."""
+                    t_offset=0.0, mask=None, smooth: bool = True,
+                    windows=None) -> dict[str, jax.Array]:
+        """Each weighted term's (unweighted) value, no failure handling. ``windows``: the
+        scenario's steady windows, ``(start, end)`` pairs of scenario time
+        (``scenarios.steady_windows``), needed by ``activation_swing``."""
         w = self.weights(outputs, t_offset, mask)
         vals = {}
         for k, _ in self._active:
@@ -217,6 +232,12 @@ class Objective:
                 vals[k] = activation_rate(outputs, w)
             elif k == "activation_ripple":
                 vals[k] = activation_ripple(outputs, w)
+            elif k == "activation_swing":
+                if windows is None:
+                    raise ValueError("objective term activation_swing needs the scenario's "
+                                     "steady windows (windows=)")
+                vals[k] = activation_swing(outputs, windows, t_offset, self.steady_window,
+                                           self.swing_cap)
             elif k == "tracking_rms":
                 vals[k] = tracking_rms(outputs, reference, smooth=smooth)
             elif k == "onset_tilt":
@@ -234,23 +255,26 @@ class Objective:
         return vals
 
     def __call__(self, outputs: Outputs, status, reference: Reference | None = None, *,
-                 t_offset=0.0, mask=None, smooth: bool = True) -> jax.Array:
+                 t_offset=0.0, mask=None, smooth: bool = True, windows=None) -> jax.Array:
         """Scalar loss of one world. ``smooth`` selects the differentiable surrogates (default;
         for gradients) or the exact metrics (gradient-free methods). Failed or non-finite: +inf.
         """
         ok = (jnp.asarray(status) == 0) & _all_finite(outputs)
         safe = _safe(outputs, ok)
-        vals = self.term_values(safe, reference, t_offset=t_offset, mask=mask, smooth=smooth)
+        vals = self.term_values(safe, reference, t_offset=t_offset, mask=mask, smooth=smooth,
+                                windows=windows)
         total = sum(wk * vals[k] for k, wk in self._active)
         total = jnp.asarray(total, outputs.head.dtype)
         good = ok & jnp.isfinite(total)
         return jnp.where(good, total, jnp.inf)
 
     def report(self, outputs: Outputs, status, reference: Reference | None = None, *,
-               t_offset=0.0, mask=None) -> dict[str, jax.Array]:
+               t_offset=0.0, mask=None, windows=None) -> dict[str, jax.Array]:
         """Exact metrics of one world over the objective's window: every key of
         :func:`mjx_rider.metrics.summary` (their definitions are there), plus ``settled`` (1 if
-        the tilt is back within ``band`` at the window's last sample) and ``status``; with a
+        the tilt is back within ``band`` at the window's last sample) and ``status``; with
+        ``windows`` (the scenario's steady windows) also ``steady_swing``, the largest of
+        ``metrics.steady_swings`` (p-p; NaN without a window with samples); with a
         reference also ``tracking_rms_deg`` and ``iso.pitch`` / ``iso.roll`` (NaN for a missing
         channel). Not masked for failures: read them together with ``status``."""
         w = self.weights(outputs, t_offset, mask)
@@ -263,6 +287,11 @@ class Objective:
         r["settled"] = jnp.where(last_valid >= 0, last_in[jnp.maximum(last_valid, 0)], True
                                  ).astype(outputs.head.dtype)
         r["status"] = jnp.asarray(status).astype(outputs.head.dtype)
+        if windows is not None:
+            s = metrics.steady_swings(outputs, windows, t_offset, self.steady_window)
+            r["steady_swing"] = jnp.max(jnp.where(jnp.isfinite(s), s, -jnp.inf), initial=-jnp.inf)
+            r["steady_swing"] = jnp.where(jnp.isfinite(r["steady_swing"]), r["steady_swing"],
+                                          jnp.nan).astype(outputs.head.dtype)
         if reference is not None:
             r["tracking_rms_deg"] = tracking_rms(outputs, reference)
             iso = iso_per_channel(outputs, reference)

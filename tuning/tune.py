@@ -94,6 +94,8 @@ class TuneConfig:
             "objective": dict(objective.terms), "t_from": objective.t_from,
             "zn_relative": self.zn_relative, "start_from_zn": self.start_from_zn,
             **({"zn_combine": self.zn_combine} if self.zn_combine != "mean" else {}),
+            **({"swing_cap": objective.swing_cap, "steady_window_s": objective.steady_window}
+               if objective.terms.get("activation_swing", 0) > 0 else {}),
             "spec": spec.to_dict(), "model": str(model.path), "timestep_s": model.dt,
             "record_every": self.settings.record_every, "dtype": str(jnp.zeros(()).dtype),
             "seed": self.search.seed, "zn": dataclasses.asdict(self.zn),

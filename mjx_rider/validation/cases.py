@@ -6,11 +6,11 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
-import jax.numpy as jnp
 import numpy as np
 
 from mjx_rider import metrics
 from mjx_rider.model import GROUPS
+from mjx_rider.scenarios import steady_windows
 from mjx_rider.validation import dynamics
 from mjx_rider.validation import targets as T
 from mjx_rider.validation.dynamics import window_mean, window_summary
@@ -169,15 +169,6 @@ def paper_rows(runs: dict, label: str) -> list[Row]:
     return rows
 
 
-def steady_windows(scenario, steady: float = 0.5) -> list[tuple[float, float, str]]:
-    """``(start, end, label)`` (scenario time) of the windows :func:`ripple` rates: the last
-    ``steady`` s at rest before the event (the lead-in), then each of the scenario's phases
-    (whose last ``steady`` s ``metrics.summary`` rates)."""
-    t0 = float(scenario.t[0])
-    windows = [(max(t0, -steady), 0.0, "at rest before")] if t0 < 0 else []
-    return windows + [(a, b, label) for a, b, label in scenario.phases]
-
-
 def ripple(run, steady: float = 0.5) -> tuple[float, str]:
     """The largest peak-to-peak activation of any group or roller side over the steady windows
     of a run: the last ``steady`` s at rest before the event (the lead-in) and the last
@@ -193,18 +184,18 @@ def ripple(run, steady: float = 0.5) -> tuple[float, str]:
 
 
 def oscillation(run, steady: float = 0.5) -> tuple[float, str]:
-    """:func:`ripple` about each window's straight line (``metrics.detrended_peak_to_peak``):
-    the largest swing of any group or roller side over the same steady windows, without the
-    drift of an activation still settling; with the window and channel where it is largest."""
-    acts = jnp.concatenate([run.out.activation, run.out.activation_side], axis=-1)
+    """:func:`ripple` about each window's straight line (``metrics.steady_swings``): the
+    largest swing of any group or roller side over the same steady windows, without the drift
+    of an activation still settling; with the window and channel where it is largest."""
+    windows = steady_windows(run.scenario, steady)
+    out = dynamics.as_jax(run.out)
+    sw = np.asarray(metrics.steady_swings(out, [(a, b) for a, b, _ in windows],
+                                          float(run.scenario.t[0]), steady))
     worst, where = -np.inf, ""
-    for a, b, label in steady_windows(run.scenario, steady):
-        out, w, _ = dynamics.window(run, a, b - 1e-9)  # the windows ripple's summaries rate
-        ws = metrics.steady_window(out, w, steady)
-        for i, c in enumerate(metrics.CHANNELS):
-            v = float(metrics.detrended_peak_to_peak(acts[:, i], ws, out.t))
+    for (_, _, label), row in zip(windows, sw, strict=True):
+        for c, v in zip(metrics.CHANNELS, row, strict=True):
             if np.isfinite(v) and v > worst:
-                worst, where = v, f"{label}, {c}"
+                worst, where = float(v), f"{label}, {c}"
     return float(worst), where
 
 
