@@ -132,6 +132,9 @@ VARIANTS = {
                 "program is the same)",
     "noboost": "today's step without the reflex boost's state series (control.boost_series "
                "read as zeros: the step before ad3bc17 but for the boost's multiply)",
+    "untied": "today's step with the step loops' carry not tied to the parameters "
+              "(rollout._tied, 2026-12-25: the scans' batching and JVP fixed points trace the "
+              "step twice without it; the same numbers, a longer trace)",
 }
 # mjx's, as before
 _OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False,
@@ -282,6 +285,14 @@ def variant(name: str):
             yield
         finally:
             K.chol_solve = saved_solve
+        return
+    if name == "untied":  # the step loops' carry not tied to the parameters (rollout._tied)
+        saved_tied = rollout._tied
+        rollout._tied = lambda carry, p: carry
+        try:
+            yield
+        finally:
+            rollout._tied = saved_tied
         return
     if name == "noboost":  # the boost's series not computed: every step reads 0
         from mjx_rider import control as C

@@ -39,6 +39,10 @@
 #   s_split    the XLA compile alone: q_fwdmode's and o_base's rows again, each in a new process
 #              whose cache keeps only the exported (traced and lowered) program, XLA's entries
 #              deleted (run it after q_fwdmode and o_base)
+#   t_untied   q_fwdmode's row with --step-variant untied (the carry before rollout._tied,
+#              2026-12-25), its own empty cache: that change's before row
+#   u_split    grad_trace_split.py --autodiff forward, today's step and untied, each its own
+#              process, no cache: trace, lower and compile apart (OUT/u_split.txt)
 #   f_flags    XLA's GPU flags as this jaxlib lists them (XLA_FLAGS=--help) into OUT/xla_flags.txt
 #   i_one      issue 12's one-trial case (experiments/identifiability.py --case one, tau_d 5 ms):
 #              I_METHODS (default CMA-ES 24 x 50 and LM on jax.jacfwd, 8 starts, LM_STEPS
@@ -140,6 +144,16 @@ for s in "${steps[@]}"; do
     q_fwdmode) rm -rf /tmp/jc_grad_q
       bench q_fwdmode /tmp/jc_grad_q "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
         --grad-mode forward ;;
+    t_untied) rm -rf /tmp/jc_grad_t
+      bench t_untied /tmp/jc_grad_t "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
+        --grad-mode forward --step-variant untied ;;
+    u_split) for v in today untied; do
+        sv=(); [ "$v" = today ] || sv=(--step-variant "$v")
+        echo "== u_split ($v): trace, lower, compile apart, no cache (limit $(( $(left) - 10 )) s)"
+        PYTHONPATH="$root:${PYTHONPATH:-}" timeout -k 5 "$(( $(left) - 10 ))" "$PYTHON" \
+          "$here/grad_trace_split.py" --autodiff forward "${sv[@]}" 2>&1 | grep -v warp \
+          | tee -a "$out/u_split.txt"
+      done ;;
     r_fwdcached) bench r_fwdcached /tmp/jc_grad_q "" -- --grad-batches "${QGRAD:-1024}" \
       --paper 0 --grad-mode forward ;;
     s_split)

@@ -3,7 +3,7 @@ gradient program, timed apart (``jax.jit(f).trace`` / ``.lower`` / ``.compile``)
 cache and no export, for reverse and forward mode, each in its own process.
 
     python benchmarks/grad_trace_split.py --autodiff reverse|forward [--sets 1024] [--horizon 2]
-        [--export]
+        [--export] [--step-variant untied]
 
 The program is ``Evaluator.value_and_grad_batch``'s (``tuning.evaluate.grad_program``, before its
 cache and sharding) on bench_throughput's gradient row (``tracking_problem``): the 2.2 s sled, a
@@ -27,7 +27,7 @@ from mjx_rider import scenarios as sc
 from tuning.evaluate import DEFAULT_PENALTY, grad_program
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from bench_throughput import tracking_problem  # the gradient row's problem, shared
+from bench_throughput import tracking_problem, variant  # the gradient row's problem
 
 
 def main(argv=None) -> int:
@@ -37,7 +37,17 @@ def main(argv=None) -> int:
     ap.add_argument("--horizon", type=float, default=2.0, help="s after a 0.2 s lead-in")
     ap.add_argument("--export", action="store_true",
                     help="then the exported program's route (mjx_rider.aot), timed the same way")
+    ap.add_argument("--step-variant", default="",
+                    help="time the program of this bench_throughput --variants state of the "
+                         "step (e.g. untied: the carry before rollout._tied)")
     a = ap.parse_args(argv)
+    if a.step_variant:
+        with variant(a.step_variant):
+            return _run(a)
+    return _run(a)
+
+
+def _run(a) -> int:
     model = M.load()
     scen = sc.sled(model.dt, lead_in=0.2).truncated(0.2 + a.horizon)
     ev, spec, zs = tracking_problem(model, scen, a.sets, jax.local_devices()[:1],
@@ -59,7 +69,8 @@ def main(argv=None) -> int:
     t.append(time.perf_counter())
     names = ("trace", "lower", "compile", "first run", "second run")
     dev = jax.devices()[0]
-    print(f"{a.autodiff} | {getattr(dev, 'device_kind', dev.platform)} | {a.sets} sets | "
+    print(f"{a.autodiff} | step {a.step_variant or 'today'} | "
+          f"{getattr(dev, 'device_kind', dev.platform)} | {a.sets} sets | "
           f"{batch.steps} steps | eqns {len(traced.jaxpr.eqns)} | "
           + " | ".join(f"{n} {t[i + 1] - t[i]:.2f} s" for i, n in enumerate(names)), flush=True)
     if a.export:

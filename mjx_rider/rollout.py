@@ -277,6 +277,30 @@ def _initial(prog: _Program, mx, p, drive: Drive):
     return d0, carry
 
 
+def _tied(carry, p: RiderParams):
+    """``carry`` with every leaf tied to ``p`` by an exact zero (``x + 0 * sum(p)``; 0, not
+    NaN, for any ``p``): the same values, but under ``vmap`` over parameter sets every leaf is
+    batched from the first step, and under ``jvp`` every leaf's tangent is non-zero. The step
+    loops' scans then find their carry's batched / non-zero pattern in one pass: without it, a
+    leaf that starts from constants (the seat, the settled state) is found batched only after
+    the body has been traced once, and JAX's fixed point traces the whole step again. Measured
+    on the gradient program (2-core CPU): the forward-mode trace 11.5 -> 4.1 s, reverse
+    11.0 -> 8.4 s (benchmarks/grad_trace_split.py --step-variant untied)."""
+    floats = [
+        jnp.sum(x)
+        for x in jax.tree_util.tree_leaves(p)
+        if jnp.issubdtype(jnp.asarray(x).dtype, jnp.floating)
+    ]
+    zero = 0.0 * jnp.nan_to_num(sum(floats))
+
+    def tie(x):
+        if jnp.issubdtype(x.dtype, jnp.floating):
+            return x + zero.astype(x.dtype)
+        return x + (zero > 1.0).astype(x.dtype)  # integer leaves: + 0 as well
+
+    return jax.tree_util.tree_map(tie, carry)
+
+
 def _rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive) -> Result:
     with jax.default_matmul_precision(prog.cfg.matmul_precision):  # set at trace time
         return _traced_rollout(prog, mx, p, drive)
@@ -286,6 +310,7 @@ def _traced_rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive)
     cfg, ne = prog.cfg, prog.cfg.record_every
     mx = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)  # the head wears p's helmet
     d0, carry = _initial(prog, mx, p, drive)
+    carry = _tied(carry, p)
     nrec = drive.veh_pos.shape[0] // ne
     # the reflex boost's state depends on the prescribed seat motion only: its whole series
     # here, outside the step loop (mjx_rider.control, the module docstring)

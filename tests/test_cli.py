@@ -273,6 +273,56 @@ def test_tune_cmaes_end_to_end_against_direct_rollouts(tmp_path):
     assert again["params"] == result["params"]
 
 
+def test_tune_rate_rates_the_given_gains_beside_zn(tmp_path, capsys):
+    """`mjx-rider tune --method rate` (no search) writes the comparison of the --base gains and
+    a given ZN set; its objectives equal those of plain single rollouts of the two sets, and
+    its steady swing (validate's oscillation measure) equals numpy's detrended peak to peak of
+    the same rollout's activations over the scenario's steady windows."""
+    from _helpers import jit_rollout, swing_numpy
+
+    from mjx_rider import params as rp
+    from mjx_rider import rollout
+    from mjx_rider import scenarios as sc
+    from mjx_rider.model import load
+    from tuning.objectives import Objective
+
+    ours = rp.default_params(flexor=rp.PID(20.0, 40.0, 1.0), roll=rp.PID(3.0, 10.0, 0.3))
+    zn = rp.default_params(flexor=rp.PID(60.0, 150.0, 0.5), extensor=rp.PID(60.0, 150.0, 0.5))
+    base, zn_file = tmp_path / "gains.json", tmp_path / "zn.json"
+    rp.save(base, ours)
+    zn_file.write_text(json.dumps({"params": rp.to_dict(zn)}))
+    out = tmp_path / "rate"
+    objective = "upright_rms=1,effort=0.1,activation_swing=100"
+    args = ["tune", "--method", "rate", "--scenarios", "braking_0.4g", "--duration", "1.8",
+            "--base", str(base), "--zn", str(zn_file), "--objective", objective,
+            "--no-progress", "--no-plots", "--out", str(out)]
+    assert cli.main(args) == 0
+    capsys.readouterr()
+    result = json.loads((out / "result.json").read_text())
+    comp = json.loads((out / "comparison.json").read_text())
+    assert result["params"] == json.loads(json.dumps(rp.to_dict(ours)))
+    text = (out / "comparison.md").read_text()
+    assert text.startswith("# The given parameters (no search") and "steady swing ours" in text
+    m = load()
+    s = sc.get("braking_0.4g", m.dt).truncated(1.8)
+    win = [(a, b) for a, b, _ in sc.steady_windows(s)]
+    f = jit_rollout(m, rollout.Settings(record_every=10))
+    obj = Objective({"upright_rms": 1.0, "effort": 0.1, "activation_swing": 100.0}, t_from=0.0)
+    for key, p in (("zn", zn), ("ours", ours)):
+        r = f(p, s.drive())
+        want = float(obj(r.out, r.status, t_offset=s.t[0], smooth=False, windows=win))
+        row = comp["scenarios"]["braking_0.4g"][key]
+        assert row["objective"] == pytest.approx(want, rel=1e-6)
+        t = np.asarray(r.out.t) + s.t[0]
+        acts = np.concatenate([r.out.activation, r.out.activation_side], axis=1)
+        swing = max(swing_numpy(t, acts[:, c], a, b, 0.5) for a, b in win
+                    for c in range(acts.shape[1]))
+        assert swing > 1e-6 and row["steady_swing"] == pytest.approx(swing, rel=1e-6)
+    # rate with --start-from-zn would rate ZN's gains: refused before any rollout
+    assert cli.main([*args, "--start-from-zn", "--force"]) == 2
+    assert "start-from-zn" in _error_line(capsys)
+
+
 def test_simulate_refuses_a_folder_holding_files_unless_force(tmp_path, capsys):
     out = tmp_path / "old"
     out.mkdir()

@@ -180,6 +180,8 @@ TUNE_EXAMPLES = """examples:
   mjx-rider tune --method cmaes --popsize 32 --generations 60 --objective \\
       upright_rms=1,upright_peak=0.2,effort=0.1,activation_rate=0.2 --out runs/tune2
   mjx-rider tune --method zn --scenarios sled --out runs/zn
+  mjx-rider tune --method rate --base my_gains.json --zn runs/zn/zn.json --out runs/rate
+      (no search: these gains beside ZN on the objective)
   mjx-rider tune --scenarios sled --duration 3 --out runs/quick     (first 3 s only)
   mjx-rider tune ... --out runs/tune1 --resume                        (continue a killed run)
 objective terms (tuning.objectives): upright_rms, upright_peak (deg), effort, settling_time (s),
@@ -202,13 +204,15 @@ def add_subcommands(sub) -> None:
     """Register ``tune``, ``fit``, ``formats`` and ``sensitivity`` on the CLI's subparsers."""
     from mjx_rider.cli import HelpFormatter
 
-    t = sub.add_parser("tune", help="tune gains on scenarios (cmaes | gradient | zn), vs ZN",
+    t = sub.add_parser("tune", help="tune gains on scenarios (cmaes | gradient | zn | rate), "
+                       "vs ZN",
                        description="Tune parameters on scenarios by CMA-ES, gradient descent or "
                                    "Ziegler-Nichols; always compared with the ZN baseline and "
                                    "the paper (comparison.md / .json / .png).",
                        epilog=TUNE_EXAMPLES, formatter_class=HelpFormatter)
-    t.add_argument("--method", choices=("cmaes", "gradient", "zn"), default="cmaes",
-                   help="search method")
+    t.add_argument("--method", choices=("cmaes", "gradient", "zn", "rate"), default="cmaes",
+                   help="search method; rate: no search, the --base parameters (with --init's "
+                        "values) rated beside ZN on the objective")
     t.add_argument("--scenarios", default="sled,circle,braking_0.4g", metavar="A,B,...",
                    help="comma-separated scenario names or input CSV files")
     t.add_argument("--duration", type=float, default=None, metavar="S",

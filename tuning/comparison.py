@@ -62,7 +62,8 @@ def comparison_markdown(comp: dict) -> str:
         [how.get(comp.get("combine"), "scenarios weighted by 1 / ZN's objective, mean weight 1:"),
          ws])
     lines = [
-        f"# Tuned ({comp['method']}) vs Ziegler-Nichols", "",
+        "# The given parameters (no search: --method rate) vs Ziegler-Nichols"
+        if comp["method"] == "rate" else f"# Tuned ({comp['method']}) vs Ziegler-Nichols", "",
         f"Objective: `{comp['objective_text']}` ({mean}: ZN "
         f"{f(comp['overall']['zn'])}, ours {f(comp['overall']['ours'])}). The per-scenario "
         "columns are unweighted.", "",

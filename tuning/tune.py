@@ -1,8 +1,10 @@
 """Tuning gains on scenarios, always beside the Ziegler-Nichols baseline and the paper.
 
 :func:`tune` minimises an :class:`~tuning.objectives.Objective` over a spec's free parameters on
-a list of scenarios by CMA-ES over batched rollouts, by gradient descent through them, or takes
-the Ziegler-Nichols gains (``method="zn"``); it always runs (or loads) the ZN baseline
+a list of scenarios by CMA-ES over batched rollouts, by gradient descent through them, takes
+the Ziegler-Nichols gains (``method="zn"``), or rates the spec's start values without a search
+(``method="rate"``: the base parameters, with ``--init``'s values; "how do these gains do
+against ZN on this objective"); it always runs (or loads) the ZN baseline
 (:mod:`tuning.zn`) and evaluates both parameter sets on every scenario, for the comparison of
 :mod:`tuning.comparison`. With a run folder it writes the manifest, ``zn.json``, the search's
 checkpoints and history (``search/``), ``comparison.md`` / ``.json`` / ``.png`` and
@@ -52,7 +54,7 @@ from tuning.spec import ParamSpec
 SEARCH_DIR = "search"
 ZN_FILE = "zn.json"
 RESULT = "result.json"
-METHODS = ("cmaes", "gradient", "zn")
+METHODS = ("cmaes", "gradient", "zn", "rate")
 QUIET = BatchOptions(progress=False)
 
 
@@ -99,7 +101,7 @@ class TuneConfig:
             "spec": spec.to_dict(), "model": str(model.path), "timestep_s": model.dt,
             "record_every": self.settings.record_every, "dtype": str(jnp.zeros(()).dtype),
             "seed": self.search.seed, "zn": dataclasses.asdict(self.zn),
-            **({} if self.method == "zn" else self.search.record()), **self.extra,
+            **({} if self.method in ("zn", "rate") else self.search.record()), **self.extra,
         }}
 
 
@@ -226,6 +228,9 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
     if config.zn_combine != "mean" and not config.zn_relative:
         raise InputError(f"tune: zn_combine {config.zn_combine!r} combines the ratios to ZN; it "
                          "needs zn_relative (--zn-relative MODE)")
+    if method == "rate" and config.start_from_zn:
+        raise InputError("tune: method rate rates the given parameters (--base / --init) "
+                         "without a search; start_from_zn (--start-from-zn) would rate ZN's")
     names = [s.name for s in scenarios]
     rd = run.run_dir
     if rd is not None:
@@ -245,6 +250,9 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
         spec = spec.warm_start({"params": params_to_dict(zn_params)})
     if method == "zn":
         tuned, best_loss, history, elapsed = zn_params, math.nan, [], 0.0
+    elif method == "rate":
+        tuned = spec.from_values(spec.init_values())
+        best_loss, history, elapsed = math.nan, [], 0.0
     else:
         tuned, best_loss, history, elapsed = _search(
             spec, method, search_cfg, model, scenarios, objective, settings, rd, run, weights,
