@@ -284,8 +284,9 @@ def _tied(carry, p: RiderParams):
     loops' scans then find their carry's batched / non-zero pattern in one pass: without it, a
     leaf that starts from constants (the seat, the settled state) is found batched only after
     the body has been traced once, and JAX's fixed point traces the whole step again. Measured
-    on the gradient program (2-core CPU): the forward-mode trace 11.5 -> 4.1 s, reverse
-    11.0 -> 8.4 s (benchmarks/grad_trace_split.py --step-variant untied)."""
+    on the gradient program (2-core CPU, 8 sets): the forward-mode trace 6.2 -> 3.3 s, reverse
+    10.4 -> 8.6 s (benchmarks/grad_trace_split.py --step-variant untied;
+    benchmarks/results/cpu_trace_tied.md)."""
     floats = [
         jnp.sum(x)
         for x in jax.tree_util.tree_leaves(p)
