@@ -297,7 +297,9 @@ def test_tune_rate_rates_the_given_gains_beside_zn(tmp_path, capsys):
             "--base", str(base), "--zn", str(zn_file), "--objective", objective,
             "--no-progress", "--no-plots", "--out", str(out)]
     assert cli.main(args) == 0
-    capsys.readouterr()
+    err = capsys.readouterr().err
+    assert "the given gains" in err and "search/" not in err  # no search, none claimed
+    assert not (out / "search").exists()
     result = json.loads((out / "result.json").read_text())
     comp = json.loads((out / "comparison.json").read_text())
     assert result["params"] == json.loads(json.dumps(rp.to_dict(ours)))

@@ -105,7 +105,8 @@ def _run_dir(out: str, resume: bool, force: bool = False):
         shutil.rmtree(out)
     run = RunDir(out)
     if not resume and ((run.path / "result.json").exists()
-                       or run.subdir("search").checkpoint_steps()
+                       or ((run.path / "search").is_dir()  # probed without creating it
+                           and run.subdir("search").checkpoint_steps())
                        or (run.path / "zn.json").exists()):
         raise InputError(f"{run.path}: already holds a run; pass --resume to continue it, --force "
                          "to start it afresh, or use a new --out folder")
@@ -187,8 +188,9 @@ TUNE_EXAMPLES = """examples:
 objective terms (tuning.objectives): upright_rms, upright_peak (deg), effort, settling_time (s),
   activation_bound, activation_rate (1/s), activation_ripple, activation_swing (the largest
   swing of any group about its line in the last 0.5 s at rest and of each phase, above 0.04
-  p-p: validate's oscillation rows); gains are in activation per rad (kp), per rad s (ki),
-  s per rad (kd).
+  p-p: validate's oscillation rows; with --duration a phase cut short is read over its last
+  0.5 s before the cut, which may still be settling); gains are in activation per rad (kp),
+  per rad s (ki), s per rad (kd).
 """
 
 FIT_EXAMPLES = """examples:
@@ -399,6 +401,7 @@ def cmd_tune(a: argparse.Namespace) -> int:
     report = _guard(lambda: tune(model, scenarios, spec, objective, config,
                                  RunConfig(rd, a.resume, not a.no_progress), log=_log))
     print(report.markdown())
-    _log(f"wrote {rd.path}/ (result.json, comparison.md/json/png, zn.json, search/, "
+    searched = "search/, " if a.method in ("cmaes", "gradient") else ""
+    _log(f"wrote {rd.path}/ (result.json, comparison.md/json/png, zn.json, {searched}"
          "manifest.json)")
     return 0

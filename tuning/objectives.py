@@ -22,6 +22,9 @@ the reports use the same functions), with the smooth surrogate used on the gradi
   the rows' 0.05). It sees a limit cycle of any period up to the window's length, which the
   50 ms ripple term misses when it is slow or small; 0 for a smooth set. The windows are the
   scenario's (``scenarios.steady_windows``; the evaluator passes them), whatever ``t_from``.
+  A scenario cut short (``Scenario.truncated``, ``tune --duration``) keeps its phases cut at
+  the new end: such a phase is read over its last ``steady_window`` s before the cut, which
+  may still be settling.
 * ``activation_bound``: ``metrics.activation_excess`` over ``cap`` (default 0.8: sustained
   activation above ~80 % of maximum is not physiological for neck muscles); C1.
 * ``tracking_rms``: RMS (deg) of computed minus measured pitch/roll over the reference window,

@@ -257,7 +257,8 @@ def tune(model: RiderModel, scenarios: Sequence[Scenario], spec: ParamSpec,
         tuned, best_loss, history, elapsed = _search(
             spec, method, search_cfg, model, scenarios, objective, settings, rd, run, weights,
             combine)
-    log("evaluating ZN and tuned gains on every scenario...")
+    log(f"evaluating ZN and {'the given' if method == 'rate' else 'the tuned'} gains on every "
+        "scenario...")
     plot = rd.path / "comparison.png" if config.plots and rd is not None else None
     both, comp = _compare(names, scenarios, model, objective, settings, zn_params, tuned,
                           method, plot, weights, combine)
