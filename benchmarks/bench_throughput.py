@@ -133,8 +133,8 @@ VARIANTS = {
     "noboost": "today's step without the reflex boost's state series (control.boost_series "
                "read as zeros: the step before ad3bc17 but for the boost's multiply)",
     "untied": "today's step with the step loops' carry not tied to the parameters "
-              "(rollout._tied, 2026-12-25: the scans' batching and JVP fixed points trace the "
-              "step twice without it; the same numbers, a longer trace)",
+              "(rollout._tied, 2026-12-25: the scans' batching and JVP fixed points transform "
+              "the step's jaxpr twice without it; the same numbers, a longer trace)",
 }
 # mjx's, as before
 _OLD = dict(lean_passive=False, lean_actuation=False, lean_solve=False, lean_jacobian=False,

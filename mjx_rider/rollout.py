@@ -283,7 +283,8 @@ def _tied(carry, p: RiderParams):
     batched from the first step, and under ``jvp`` every leaf's tangent is non-zero. The step
     loops' scans then find their carry's batched / non-zero pattern in one pass: without it, a
     leaf that starts from constants (the seat, the settled state) is found batched only after
-    the body has been traced once, and JAX's fixed point traces the whole step again. Measured
+    the body's jaxpr has been batched (or differentiated) once, and JAX's fixed point does the
+    whole step's jaxpr again (Python traces ``_step`` once either way). Measured
     on the gradient program (2-core CPU, 8 sets): the forward-mode trace 6.2 -> 3.3 s, reverse
     10.4 -> 8.6 s (benchmarks/grad_trace_split.py --step-variant untied;
     benchmarks/results/cpu_trace_tied.md)."""
