@@ -80,8 +80,9 @@ def main(argv=None) -> int:
             invariant.update(e.outvars)
             inv += s
             by_line[where(e)] += s
-    pre = sum(size(e) for e in jax.make_jaxpr(prelude)(p).jaxpr.eqns)
+    pre = 0
     for e in jax.make_jaxpr(prelude)(p).jaxpr.eqns:  # the prelude's own lines, not the body's
+        pre += size(e)
         by_line[where(e)] -= size(e)
     body, body_inv = total - pre, inv - pre
     print(f"step body: {body} equations; loop-invariant (parameters and model only): "

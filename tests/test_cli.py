@@ -502,3 +502,16 @@ def test_an_interrupt_lost_in_a_callback_is_delivered_again():
         signal.signal(signal.SIGINT, old_sigint)
     assert seen == [other]
     assert sys.unraisablehook is not hook  # only a command's run installs it
+
+
+def test_tune_method_choices_are_tunes_methods():
+    """The parser spells out tune's methods (so that it imports no JAX): the same list as
+    ``tuning.tune.METHODS``."""
+    import argparse
+
+    from tuning.tune import METHODS
+
+    sub = next(a for a in cli.build_parser()._actions
+               if isinstance(a, argparse._SubParsersAction))
+    method = next(a for a in sub.choices["tune"]._actions if a.dest == "method")
+    assert tuple(method.choices) == METHODS

@@ -212,6 +212,7 @@ def add_subcommands(sub) -> None:
                                    "Ziegler-Nichols; always compared with the ZN baseline and "
                                    "the paper (comparison.md / .json / .png).",
                        epilog=TUNE_EXAMPLES, formatter_class=HelpFormatter)
+    # tuning.tune.METHODS, spelt out so that building the parser imports no JAX
     t.add_argument("--method", choices=("cmaes", "gradient", "zn", "rate"), default="cmaes",
                    help="search method; rate: no search, the --base parameters (with --init's "
                         "values) rated beside ZN on the objective")
@@ -378,7 +379,7 @@ def _tune_inputs(a, names) -> dict:
 
 def cmd_tune(a: argparse.Namespace) -> int:
     from tuning.objectives import Objective
-    from tuning.tune import TuneConfig, ZNConfig, tune
+    from tuning.tune import SEARCHES, TuneConfig, ZNConfig, tune
 
     terms = parse_objective(a.objective)
     objective = Objective(terms, t_from=a.t_from)
@@ -401,7 +402,7 @@ def cmd_tune(a: argparse.Namespace) -> int:
     report = _guard(lambda: tune(model, scenarios, spec, objective, config,
                                  RunConfig(rd, a.resume, not a.no_progress), log=_log))
     print(report.markdown())
-    searched = "search/, " if a.method in ("cmaes", "gradient") else ""
+    searched = "search/, " if a.method in SEARCHES else ""
     _log(f"wrote {rd.path}/ (result.json, comparison.md/json/png, zn.json, {searched}"
          "manifest.json)")
     return 0

@@ -141,12 +141,10 @@ def _objective_reduce(batch: Batch, objective: Objective, smooth: bool, metrics:
     n_max = max(i.n_rec for i in batch.infos)
 
     def objective_and_metrics(m, out, status, ref):
-        t0 = batch.infos[m].t0
-        val = {"loss": objective(out, status, ref, t_offset=t0, smooth=smooth,
-                                 windows=windows(batch, m, objective))}
+        t0, win = batch.infos[m].t0, windows(batch, m, objective)
+        val = {"loss": objective(out, status, ref, t_offset=t0, smooth=smooth, windows=win)}
         if metrics:
-            rep = objective.report(out, status, ref, t_offset=t0,
-                                   windows=windows(batch, m, objective))
+            rep = objective.report(out, status, ref, t_offset=t0, windows=win)
             if tracked and ref is None:  # same keys for every scenario
                 rep.update({k: jnp.full((), jnp.nan, out.head.dtype) for k in _TRACKING_KEYS})
             val["metrics"] = rep

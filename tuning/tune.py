@@ -54,7 +54,8 @@ from tuning.spec import ParamSpec
 SEARCH_DIR = "search"
 ZN_FILE = "zn.json"
 RESULT = "result.json"
-METHODS = ("cmaes", "gradient", "zn", "rate")
+SEARCHES = ("cmaes", "gradient")  # the methods that search (a search/ folder, its settings)
+METHODS = (*SEARCHES, "zn", "rate")
 QUIET = BatchOptions(progress=False)
 
 
@@ -101,7 +102,7 @@ class TuneConfig:
             "spec": spec.to_dict(), "model": str(model.path), "timestep_s": model.dt,
             "record_every": self.settings.record_every, "dtype": str(jnp.zeros(()).dtype),
             "seed": self.search.seed, "zn": dataclasses.asdict(self.zn),
-            **({} if self.method in ("zn", "rate") else self.search.record()), **self.extra,
+            **(self.search.record() if self.method in SEARCHES else {}), **self.extra,
         }}
 
 
