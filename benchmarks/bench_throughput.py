@@ -132,6 +132,9 @@ VARIANTS = {
                 "program is the same)",
     "noboost": "today's step without the reflex boost's state series (control.boost_series "
                "read as zeros: the step before ad3bc17 but for the boost's multiply)",
+    "inloop": "today's step with what the parameters fix for every step (the passive curves, "
+              "the carried inertias, the inertial frames and subtree masses: rollout.Invariants) "
+              "worked out in the step, not once before the loop (before 2026-12-25c)",
     "untied": "today's step with the step loops' carry not tied to the parameters "
               "(rollout._tied, 2026-12-25: the scans' batching and JVP fixed points transform "
               "the step's jaxpr twice without it; the same numbers, a longer trace)",
@@ -191,7 +194,7 @@ def _quaternion_frames(m, qpos):
     return jnp.stack(pos), xquat, jax.vmap(math.quat_to_mat)(xquat), anchors, axes
 
 
-def _quaternion_kinematics(m, d):
+def _quaternion_kinematics(m, d, inv=None):
     """``mjx_rider.kinematics.kinematics`` as it was at c6e4bdd: :func:`_quaternion_frames`,
     then sites, geoms and inertial frames through ``support.local_to_global``."""
     from mujoco.mjx._src import support
@@ -257,8 +260,8 @@ def variant(name: str):
 
         names = ("kinematics", "com_pos", "com_vel", "rne", "chol_solve", "euler")
         saved = {k: getattr(K, k) for k in names}
-        K.kinematics, K.com_pos, K.com_vel = _quaternion_kinematics, smooth.com_pos, \
-            smooth.com_vel
+        K.kinematics, K.com_pos, K.com_vel = _quaternion_kinematics, \
+            lambda m, d, inv=None: smooth.com_pos(m, d), smooth.com_vel
         K.rne = smooth.rne
         K.euler = lambda m, d, pl: forward._advance(m, d, d.act_dot, d.qacc)
         K.chol_solve = _autodiff_solve
@@ -285,6 +288,14 @@ def variant(name: str):
             yield
         finally:
             K.chol_solve = saved_solve
+        return
+    if name == "inloop":  # what p fixes for every step worked out in the step (rollout._hoisted)
+        saved_hoisted = rollout._hoisted
+        rollout._hoisted = lambda prog, mx, p: None
+        try:
+            yield
+        finally:
+            rollout._hoisted = saved_hoisted
         return
     if name == "untied":  # the step loops' carry not tied to the parameters (rollout._tied)
         saved_tied = rollout._tied
@@ -315,7 +326,7 @@ def variant(name: str):
     # mjx_rider.kinematics as rollout sees it, with this state's stages and plan
     ns = types.SimpleNamespace(**{k: getattr(K, k) for k in dir(K) if not k.startswith("__")})
     if name == "mjx":
-        ns.__dict__.update(fwd_position=lambda m, d, pl: mjx.fwd_position(m, d),
+        ns.__dict__.update(fwd_position=lambda m, d, pl, inv=None: mjx.fwd_position(m, d),
                            fwd_velocity=lambda m, d, pl, g=None: mjx.fwd_velocity(m, d),
                            fwd_acceleration=lambda m, d, pl: mjx.fwd_acceleration(m, d),
                            fwd_actuation=lambda m, d, pl, g=None: mjx.fwd_actuation(m, d),

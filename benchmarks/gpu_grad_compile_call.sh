@@ -41,8 +41,12 @@
 #              deleted (run it after q_fwdmode and o_base)
 #   t_untied   q_fwdmode's row with --step-variant untied (the carry before rollout._tied,
 #              2026-12-25), its own empty cache: that change's before row
-#   u_split    grad_trace_split.py --autodiff forward, today's step and untied, each its own
-#              process, no cache: trace, lower and compile apart (OUT/u_split.txt)
+#   v_inloop   q_fwdmode's row with --step-variant inloop (what the parameters fix for every step
+#              worked out in the step, before rollout._hoisted, 2026-12-25c), its own empty cache
+#   w_before   q_fwdmode's row run from the tree BEFORE (default .before/ed5717b: `git archive
+#              ed5717b mjx_rider models tuning benchmarks`, carried), its own empty cache
+#   u_split    grad_trace_split.py --autodiff forward, today's step, untied and inloop, each its
+#              own process, no cache: trace, lower and compile apart (OUT/u_split.txt)
 #   f_flags    XLA's GPU flags as this jaxlib lists them (XLA_FLAGS=--help) into OUT/xla_flags.txt
 #   i_one      issue 12's one-trial case (experiments/identifiability.py --case one, tau_d 5 ms):
 #              I_METHODS (default CMA-ES 24 x 50 and LM on jax.jacfwd, 8 starts, LM_STEPS
@@ -147,7 +151,15 @@ for s in "${steps[@]}"; do
     t_untied) rm -rf /tmp/jc_grad_t
       bench t_untied /tmp/jc_grad_t "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
         --grad-mode forward --step-variant untied ;;
-    u_split) for v in today untied; do
+    v_inloop) rm -rf /tmp/jc_grad_v
+      bench v_inloop /tmp/jc_grad_v "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
+        --grad-mode forward --step-variant inloop ;;
+    w_before) rm -rf /tmp/jc_grad_w; b=${BEFORE:-$root/.before/ed5717b}
+      [ -f "$b/benchmarks/bench_throughput.py" ] || { echo "== w_before: no $b, skipped"; continue; }
+      (here=$b/benchmarks root=$b PYTHONPATH="$b:${PYTHONPATH:-}"
+       bench w_before /tmp/jc_grad_w "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
+         --grad-mode forward) ;;
+    u_split) for v in today untied inloop; do
         sv=(); [ "$v" = today ] || sv=(--step-variant "$v")
         echo "== u_split ($v): trace, lower, compile apart, no cache (limit $(( $(left) - 10 )) s)"
         PYTHONPATH="$root:${PYTHONPATH:-}" timeout -k 5 "$(( $(left) - 10 ))" "$PYTHON" \

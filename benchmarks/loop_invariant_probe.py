@@ -6,7 +6,11 @@ loop it would leave the body (what XLA compiles, and under ``jax.jvp`` / ``jax.v
 differentiates at every step) that much smaller. XLA's loop-invariant code motion may hoist some
 of it from the compiled loop, but only after compiling it.
 
-    python benchmarks/loop_invariant_probe.py [--top 25]
+    python benchmarks/loop_invariant_probe.py [--top 25] [--step-variant inloop]
+
+The step is today's: what ``rollout._hoisted`` works out before the loop is the prelude's, not
+the body's; ``--step-variant inloop`` (bench_throughput's) counts the step that works it out
+itself (the state before 2026-12-25c).
 
 It traces on the CPU (no device needed) and prints the body's equation count, the invariant
 share and the lines that make most of it. The count is of jaxpr equations, not of run time.
@@ -15,7 +19,9 @@ share and the lines that make most of it. The count is of jaxpr equations, not o
 from __future__ import annotations
 
 import argparse
+import sys
 from collections import Counter
+from pathlib import Path
 
 import jax
 from jax._src import source_info_util
@@ -49,7 +55,18 @@ def where(eqn) -> str:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     ap.add_argument("--top", type=int, default=25, help="source lines to list")
+    ap.add_argument("--step-variant", default="", help="a bench_throughput --variants state")
     a = ap.parse_args(argv)
+    if a.step_variant:
+        sys.path.insert(0, str(Path(__file__).resolve().parent))
+        from bench_throughput import variant
+
+        with variant(a.step_variant):
+            return _run(a)
+    return _run(a)
+
+
+def _run(a) -> int:
     model = M.load()
     prog = rollout.make_rollout(model, rollout.Settings(record_every=10)).args[0]
     mx = rollout.put_model(model)  # closed over, as the batch layer does: its constants fold
@@ -61,11 +78,11 @@ def main(argv=None) -> int:
     def prelude(p):  # what _traced_rollout does before the loop
         mxh = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)
         d0, carry = rollout._initial(prog, mxh, p, drive)
-        return mxh, d0, carry
+        return mxh, d0, carry, rollout._hoisted(prog, mxh, p)
 
     def step(p, carry, ref, veh_step, boost):
-        mxh, d0, _ = prelude(p)
-        return rollout._step(prog, mxh, d0, p, carry, ref, veh_step, boost)
+        mxh, d0, _, inv = prelude(p)
+        return rollout._step(prog, mxh, d0, p, carry, ref, veh_step, boost, inv)
 
     carry = prelude(p)[2]
     jaxpr = jax.make_jaxpr(step)(p, carry, ref, drive.veh_step[0], 0.0).jaxpr

@@ -526,30 +526,56 @@ def _stack(items, dtype):
     return jnp.stack([arr(v) for v in items])
 
 
-def _to_global(xpos, xmat, pos, quat):
-    """World positions and matrices of frames at ``pos`` / ``quat`` (n, 3) / (n, 4) in the
-    frames ``xpos`` / ``xmat`` (n, 3) / (n, 3, 3): ``support.local_to_global`` with the
-    body's matrix instead of its quaternion, as element-wise sums over 3 (no 3-vector dots);
-    where every local orientation is a concrete identity (the rider's sites) the matrix is
-    the body's."""
-    p = xpos + sum(xmat[:, :, k] * pos[:, None, k] for k in range(3))
+def _local(quat):
+    """The rotation matrices (n, 3, 3) of local orientations ``quat`` (n, 4); None where every
+    one is a concrete identity (the rider's sites)."""
     if not isinstance(quat, jax.core.Tracer):
         q = np.asarray(quat)
         if np.all(q == np.array([1.0, 0.0, 0.0, 0.0])):
-            return p, xmat
-    local = jax.vmap(math.quat_to_mat)(quat)
+            return None
+    return jax.vmap(math.quat_to_mat)(quat)
+
+
+def _to_global(xpos, xmat, pos, local):
+    """World positions and matrices of frames at ``pos`` (n, 3) with orientations ``local``
+    (:func:`_local`'s: (n, 3, 3), or None for identities) in the frames ``xpos`` / ``xmat``
+    (n, 3) / (n, 3, 3): ``support.local_to_global`` with the body's matrix instead of its
+    quaternion, as element-wise sums over 3 (no 3-vector dots)."""
+    p = xpos + sum(xmat[:, :, k] * pos[:, None, k] for k in range(3))
+    if local is None:
+        return p, xmat
     return p, sum(xmat[:, :, k, None] * local[:, None, k, :] for k in range(3))
 
 
-def com_pos(m: mjx.Model, d: mjx.Data) -> mjx.Data:
+class Invariants(NamedTuple):
+    """What the kinematics reads of the model alone, worked out once (:func:`invariants`).
+    Under a parameter helmet (``helmet.apply``) the head's mass and inertial frame are traced
+    values, so without this each step (what XLA compiles and JAX differentiates) would
+    re-derive them."""
+
+    imat: jax.Array | None  # (nbody, 3, 3) the bodies' inertial frames in the bodies (_local)
+    smass: jax.Array  # (nbody,) subtree masses, as com_pos sums them
+
+
+def _subtree_mass(m: mjx.Model):
+    mass = m.body_mass
+    return jnp.stack([sum(mass[b] for b in bodies) for bodies in _subtrees(m)])
+
+
+def invariants(m: mjx.Model) -> Invariants:
+    """``m``'s :class:`Invariants` (pass them to :func:`fwd_position` in a loop)."""
+    return Invariants(_local(m.body_iquat), _subtree_mass(m))
+
+
+def com_pos(m: mjx.Model, d: mjx.Data, inv: Invariants | None = None) -> mjx.Data:
     """``smooth.com_pos`` for a tree of hinge and slide joints: subtree centres of mass as
     static sums over each body's subtree, ``cinert`` and ``cdof`` for all bodies and joints at
-    once (element-wise; no tree scan, no gathers)."""
+    once (element-wise; no tree scan, no gathers). ``inv``: ``m``'s :func:`invariants`."""
     subtrees = _subtrees(m)
     mass = m.body_mass
     mp = d.xipos * mass[:, None]
     pos = jnp.stack([sum(mp[b] for b in bodies) for bodies in subtrees])
-    smass = jnp.stack([sum(mass[b] for b in bodies) for bodies in subtrees])
+    smass = _subtree_mass(m) if inv is None else inv.smass
     com = pos / jnp.maximum(smass, mujoco.mjMINVAL)[:, None]
     com = jnp.where((smass < mujoco.mjMINVAL)[:, None], d.xipos, com)
     root_com = com[_static(m.body_rootid)]
@@ -636,15 +662,17 @@ def rne(m: mjx.Model, d: mjx.Data) -> mjx.Data:
     return d.replace(qfrc_bias=jnp.sum(d.cdof * cfrc[dbody], axis=-1))
 
 
-def kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
-    """``mjx.kinematics`` for a tree of hinge and slide joints (module docstring)."""
+def kinematics(m: mjx.Model, d: mjx.Data, inv: Invariants | None = None) -> mjx.Data:
+    """``mjx.kinematics`` for a tree of hinge and slide joints (module docstring); ``inv``:
+    ``m``'s :func:`invariants`, when worked out once for many steps."""
     check_joints(m)
     with jax.named_scope("kinematics"):
         xpos, xquat, xmat, anchors, axes = _frames(m, d.qpos)
         empty = jnp.zeros((0, 3), xpos.dtype)
         xanchor = jnp.stack(anchors) if anchors else empty
         xaxis = jnp.stack(axes) if axes else empty
-        xipos, ximat = _to_global(xpos, xmat, m.body_ipos, m.body_iquat)
+        imat = _local(m.body_iquat) if inv is None else inv.imat
+        xipos, ximat = _to_global(xpos, xmat, m.body_ipos, imat)
         d = d.replace(
             xanchor=xanchor,
             xaxis=xaxis,
@@ -656,11 +684,11 @@ def kinematics(m: mjx.Model, d: mjx.Data) -> mjx.Data:
         )
         if m.ngeom:
             gb = _static(m.geom_bodyid)
-            gx, gm = _to_global(xpos[gb], xmat[gb], m.geom_pos, m.geom_quat)
+            gx, gm = _to_global(xpos[gb], xmat[gb], m.geom_pos, _local(m.geom_quat))
             d = d.replace(geom_xpos=gx, geom_xmat=gm)
         if m.nsite:
             sb = _static(m.site_bodyid)
-            sx, sm = _to_global(xpos[sb], xmat[sb], m.site_pos, m.site_quat)
+            sx, sm = _to_global(xpos[sb], xmat[sb], m.site_pos, _local(m.site_quat))
             d = d.replace(site_xpos=sx, site_xmat=sm)
         return d
 
@@ -882,12 +910,13 @@ def site_tendons(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
     )
 
 
-def fwd_position(m: mjx.Model, d: mjx.Data, pl: Plan) -> mjx.Data:
-    """``mjx.fwd_position`` with the changes of the module docstring."""
+def fwd_position(m: mjx.Model, d: mjx.Data, pl: Plan, inv: Invariants | None = None) -> mjx.Data:
+    """``mjx.fwd_position`` with the changes of the module docstring; ``inv``: ``m``'s
+    :func:`invariants` (worked out here when not given)."""
     with jax.named_scope("fwd_position"):
-        d = kinematics(m, d)
+        d = kinematics(m, d, inv)
         with jax.named_scope("com_pos"):
-            d = com_pos(m, d)
+            d = com_pos(m, d, inv)
         d = smooth.camlight(m, d)
         with jax.named_scope("tendon"):
             d = site_tendons(m, d, pl) if pl.site_tendons else smooth.tendon(m, d)

@@ -88,7 +88,8 @@ def _E(z):
 
 
 def _side_params(k0, theta, beta, scale, m_end, m_cap):
-    """Amplitude A (scale included) and the cap angle x_cap for one side."""
+    """Amplitude A (scale included), the clamped rate beta and the cap angle x_cap for one
+    side."""
     theta = jnp.maximum(theta, _EPS)
     beta = jnp.maximum(beta, _EPS)
     a = jnp.maximum(m_end - k0 * theta, 1e-6 * m_end) / jnp.maximum(_E(beta * theta), 1e-30)
@@ -99,29 +100,54 @@ def _side_params(k0, theta, beta, scale, m_end, m_cap):
     return a, beta, x_cap
 
 
-def side_moment(x, k0, theta, beta, scale=1.0, m_end=M_END, m_cap=M_CAP):
-    """Elastic moment (N m, >= 0) at ``x >= 0`` rad on one side; C1, linear beyond ``x_cap``."""
-    a, beta, x_cap = _side_params(k0, theta, beta, scale, m_end, m_cap)
+def _moment(x, k0, a, beta, x_cap):
     xc = jnp.minimum(x, x_cap)
     m = k0 * xc + a * _E(beta * xc)
     slope = k0 + a * beta * jnp.expm1(beta * xc)
     return m + slope * (x - xc)
 
 
+def _stiffness(x, k0, a, beta, x_cap):
+    return k0 + a * beta * jnp.expm1(beta * jnp.minimum(x, x_cap))
+
+
+def side_moment(x, k0, theta, beta, scale=1.0, m_end=M_END, m_cap=M_CAP):
+    """Elastic moment (N m, >= 0) at ``x >= 0`` rad on one side; C1, linear beyond ``x_cap``."""
+    return _moment(x, k0, *_side_params(k0, theta, beta, scale, m_end, m_cap))
+
+
 def side_stiffness(x, k0, theta, beta, scale=1.0, m_end=M_END, m_cap=M_CAP):
     """dM/dx of :func:`side_moment` (N m/rad)."""
-    a, beta, x_cap = _side_params(k0, theta, beta, scale, m_end, m_cap)
-    xc = jnp.minimum(x, x_cap)
-    return k0 + a * beta * jnp.expm1(beta * xc)
+    return _stiffness(x, k0, *_side_params(k0, theta, beta, scale, m_end, m_cap))
 
 
-def _sides(fn, q, p):
+class Curves(NamedTuple):
+    """:class:`PassiveParams` with what depends on them alone worked out (:func:`resolve`):
+    each side's amplitude ``A``, clamped rate and cap angle, as ``(a, beta, x_cap)``. Every
+    function below takes either form; the rollout resolves a parameter set once, before its
+    step loop, so the step evaluates the curves without re-deriving them."""
+
+    p: PassiveParams
+    pos: tuple  # (a, beta, x_cap) of the + side, (ndof,) each
+    neg: tuple  # the same, - side
+
+
+def resolve(p: PassiveParams | Curves) -> Curves:
+    """``p``'s :class:`Curves` (``p`` itself if it is one)."""
+    if isinstance(p, Curves):
+        return p
+    return Curves(
+        p,
+        _side_params(p.k0, p.theta_pos, p.beta_pos, p.scale_pos, p.m_end, p.m_cap),
+        _side_params(p.k0, p.theta_neg, p.beta_neg, p.scale_neg, p.m_end, p.m_cap),
+    )
+
+
+def _sides(fn, q, c: Curves):
     # jnp.where, not jnp.maximum: maximum's gradient is 1/2 at the tie q = 0
     xp = jnp.where(q >= 0.0, q, 0.0)
     xn = jnp.where(q < 0.0, -q, 0.0)
-    pos = fn(xp, p.k0, p.theta_pos, p.beta_pos, p.scale_pos, p.m_end, p.m_cap)
-    neg = fn(xn, p.k0, p.theta_neg, p.beta_neg, p.scale_neg, p.m_end, p.m_cap)
-    return pos, neg
+    return fn(xp, c.p.k0, *c.pos), fn(xn, c.p.k0, *c.neg)
 
 
 def _tone(q, p):
@@ -129,44 +155,48 @@ def _tone(q, p):
     return p.k_tone * th * jnp.tanh(q / th), p.k_tone / jnp.cosh(q / th) ** 2
 
 
-def elastic_moment(q, p: PassiveParams):
+def elastic_moment(q, p: PassiveParams | Curves):
     """Signed elastic moment (N m) per dof: + for q > 0 (it resists q: tau = -elastic_moment)."""
-    pos, neg = _sides(side_moment, q, p)
-    return jnp.where(q >= 0.0, pos, -neg) + _tone(q, p)[0]
+    c = resolve(p)
+    pos, neg = _sides(_moment, q, c)
+    return jnp.where(q >= 0.0, pos, -neg) + _tone(q, c.p)[0]
 
 
-def stiffness(q, p: PassiveParams):
+def stiffness(q, p: PassiveParams | Curves):
     """d elastic_moment / dq per dof (N m/rad)."""
-    pos, neg = _sides(side_stiffness, q, p)
-    return jnp.where(q >= 0.0, pos, neg) + _tone(q, p)[1]
+    c = resolve(p)
+    pos, neg = _sides(_stiffness, q, c)
+    return jnp.where(q >= 0.0, pos, neg) + _tone(q, c.p)[1]
 
 
-def stiffening_stiffness(q, p: PassiveParams):
+def stiffening_stiffness(q, p: PassiveParams | Curves):
     """Tangent stiffness (N m/rad, >= 0) of the end-of-range part ``A E(beta x)`` alone (0 at
     neutral, no k0, no tone)."""
-    pos, neg = _sides(side_stiffness, q, p)
-    return jnp.maximum(jnp.where(q >= 0.0, pos, neg) - p.k0, 0.0)
+    c = resolve(p)
+    pos, neg = _sides(_stiffness, q, c)
+    return jnp.maximum(jnp.where(q >= 0.0, pos, neg) - c.p.k0, 0.0)
 
 
-def damping_coefficient(q, p: PassiveParams):
+def damping_coefficient(q, p: PassiveParams | Curves):
     """Viscous coefficient (N m s/rad) per dof: the neutral ``damping`` plus the end-of-range
     stiffening's own, ``end_damping (sqrt(k_s + K_EPS) - sqrt(K_EPS))``: with ``end_damping =
     2 zeta sqrt(M_kk)`` the stiffening spring alone has damping ratio zeta, and the explicit
     step stays stable wherever the stiffness itself is (dt c / M_kk = 2 zeta omega dt)."""
-    ks = stiffening_stiffness(q, p)
-    return p.damping + p.end_damping * (jnp.sqrt(ks + K_EPS) - jnp.sqrt(K_EPS))
+    c = resolve(p)
+    ks = stiffening_stiffness(q, c)
+    return c.p.damping + c.p.end_damping * (jnp.sqrt(ks + K_EPS) - jnp.sqrt(K_EPS))
 
 
-def passive_torque(q, qd, p: PassiveParams):
+def passive_torque(q, qd, p: PassiveParams | Curves):
     """Generalised passive force on each neck dof (N m): ``bias - elastic - c(q) qd``."""
-    return p.bias - elastic_moment(q, p) - damping_coefficient(q, p) * qd
+    c = resolve(p)
+    return c.p.bias - elastic_moment(q, c) - damping_coefficient(q, c) * qd
 
 
-def cap_angles(p: PassiveParams):
+def cap_angles(p: PassiveParams | Curves):
     """(x_cap_pos, x_cap_neg) per dof (rad): where each side leaves its exponential part."""
-    _, _, xp = _side_params(p.k0, p.theta_pos, p.beta_pos, p.scale_pos, p.m_end, p.m_cap)
-    _, _, xn = _side_params(p.k0, p.theta_neg, p.beta_neg, p.scale_neg, p.m_end, p.m_cap)
-    return xp, xn
+    c = resolve(p)
+    return c.pos[2], c.neg[2]
 
 
 def direction_index(dof_names) -> tuple[np.ndarray, np.ndarray]:

@@ -160,6 +160,22 @@ def carried_inertia(st: Structure, p: RiderParams):
     return veh, st.t1_inertia + di[1:]
 
 
+class Prepared(NamedTuple):
+    """What a parameter set fixes for a whole rollout, worked out once (:func:`prepare`): the
+    rollout computes it before its step loop, so the step (what XLA compiles, and JAX
+    differentiates, once per step) does not re-derive it."""
+
+    passive: passive.Curves  # the neck's curves under p's scales (neck_passive), resolved
+    veh_mass: jax.Array  # (4,) the vehicle drive's masses with p's helmet (carried_inertia)
+    t1_inertia: jax.Array  # (2,) the T1 hinges' inertias with p's helmet
+
+
+def prepare(st: Structure, p: RiderParams) -> Prepared:
+    """``p``'s :class:`Prepared`."""
+    veh_mass, t1_inertia = carried_inertia(st, p)
+    return Prepared(passive.resolve(neck_passive(st, p)), veh_mass, t1_inertia)
+
+
 def passive_forces(
     st: Structure,
     pc: PlantConstants,
@@ -168,14 +184,17 @@ def passive_forces(
     qvel,
     ref: Reference,
     chin: chin_contact.Frames,
+    pre: Prepared | None = None,
 ):
     """Generalised forces applied in JAX: neck passive and chin-chest contact (on the step's
-    kinematics, ``chin``), torso restraint, vehicle drive."""
-    veh_mass, t1_inertia = carried_inertia(st, p)
+    kinematics, ``chin``), torso restraint, vehicle drive. ``pre``: :func:`prepare`'s of ``p``
+    (worked out here when not given)."""
+    pre = prepare(st, p) if pre is None else pre
+    veh_mass, t1_inertia = pre.veh_mass, pre.t1_inertia
     qf = jnp.zeros_like(qvel)
     # neck: nonlinear lumped-joint moment-angle curves + tone + bias + damping (mjx_rider.passive)
     qn, vn = qpos[st.q_neck], qvel[st.v_neck]
-    tau = passive.passive_torque(qn, vn, neck_passive(st, p))
+    tau = passive.passive_torque(qn, vn, pre.passive)
     # the chin against the chest at large flexion (mjx_rider.chin_contact; 0 with stiffness 0)
     tau = tau + chin_contact.generalised_force(chin, vn, p.chin_gap, p.chin_stiffness)[0]
     qf = qf.at[st.v_neck].set(tau)
@@ -247,12 +266,14 @@ def plant_step(
     ref: Reference,
     with_dv: bool = False,
     boost_state=0.0,
+    pre: Prepared | None = None,
 ) -> tuple[PlantState, PlantOutput]:
     """One step of the plant: controller -> excitation -> muscle forces (from the activation
     at the start of the step) -> activation update -> passive and drive forces. ``with_dv``
     (static): also each tension's derivative in its tendon's velocity (forward mode; each
     muscle's force depends on its own tendon's velocity only). ``boost_state``: the reflex
-    boost's perturbation state at this step (``control.boost_series``)."""
+    boost's perturbation state at this step (``control.boost_series``). ``pre``:
+    :func:`prepare`'s of ``p``, when the caller worked it out once (else it is done here)."""
     ang = sensed_angles(st, sensors.xmat_head, sensors.qpos)
     cstate, chans = control.controller_update(p, state.ctrl, ang, st.dt, boost_state)
     exc = control.excitation(p, chans, st.channel_mask, st.group_mask)
@@ -275,7 +296,7 @@ def plant_step(
     else:
         tension, dtdv = tension_of(v), None
     act = muscle.activation_step(state.act, exc, st.dt, p.tau_act, p.tau_deact)
-    qf = passive_forces(st, pc, p, sensors.qpos, sensors.qvel, ref, sensors.chin)
+    qf = passive_forces(st, pc, p, sensors.qpos, sensors.qvel, ref, sensors.chin, pre)
     return PlantState(act, cstate), PlantOutput(-tension, qf, ang, tension, dtdv)
 
 

@@ -29,6 +29,15 @@ from ``helmet_mass`` / ``helmet_com``, traced; nothing with ``helmet_mass = 0``)
 leaves the physical range is frozen at its last good state and flagged, so it cannot poison a
 batch (``status``: 0 ok, 1 diverged, 2 non-finite).
 
+**Worked out once, before the loop.** What a parameter set fixes for every step is computed
+before the scan and closed over by it: the reflex boost's state series
+(``control.boost_series``) and :class:`Invariants` (the passive neck's curves under the set's
+scales with each side's amplitude and cap resolved, ``plant.prepare``; the carried inertias with
+its helmet; the dressed model's inertial frames and subtree masses,
+``kinematics.invariants``). The step (what XLA compiles and, for a gradient, what JAX
+differentiates at every step) then holds 5194 jaxpr equations instead of 5623
+(``benchmarks/loop_invariant_probe.py``; ``benchmarks/results/cpu_loop_invariant.md``).
+
 The step's matrix products (MJX's frames, inertias and bias forces; the plant's group means) run
 at full float32 precision (``Settings.matmul_precision = "highest"``). Under JAX's default an
 NVIDIA GPU computes float32 matrix products in TF32 (10-bit mantissa): on an H100 the 0.6 g test
@@ -198,16 +207,47 @@ def _implicit_muscle_qacc(mx, d, pl: kinematics.Plan, g, dtension_dv):
         return jnp.linalg.solve(a, d.qfrc_smooth)
 
 
-def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_step, boost=0.0):
+class Invariants(NamedTuple):
+    """What parameter set ``p`` and its helmet-dressed model fix for the whole rollout: the
+    plant's (``plant.prepare``: the passive neck's resolved curves, the carried inertias) and
+    the kinematics' (``kinematics.invariants``: the inertial frames, the subtree masses)."""
+
+    plant: plant.Prepared
+    kin: kinematics.Invariants
+
+
+def _invariants(prog: _Program, mx, p) -> Invariants:
+    return Invariants(plant.prepare(prog.st, p), kinematics.invariants(mx))
+
+
+def _hoisted(prog: _Program, mx, p) -> Invariants | None:
+    """The step loop's :class:`Invariants`, worked out once before it (a benchmark's before
+    state returns None: each step then works them out itself)."""
+    return _invariants(prog, mx, p)
+
+
+def _step(
+    prog: _Program,
+    mx,
+    d0,
+    p,
+    carry: Carry,
+    ref: plant.Reference,
+    veh_step,
+    boost=0.0,
+    inv: Invariants | None = None,
+):
     """One Euler step of the rider; a world that fails is frozen at its last good state.
     ``carry.qpos`` holds the vehicle's x, y, z relative to ``ref.veh_pos`` (the moving origin);
     ``veh_step`` moves the origin to the next step's reference; ``boost`` is the reflex boost's
-    state at this step (``control.boost_series``, computed before the loop)."""
+    state at this step (``control.boost_series``, computed before the loop); ``inv``: the
+    loop's :class:`Invariants` (worked out here when not given)."""
     st = prog.st
+    inv = _invariants(prog, mx, p) if inv is None else inv
     here = ref  # the reference as the plant sees it: the vehicle's x, y, z at the origin
     ref = ref._replace(veh_pos=ref.veh_pos.at[:3].set(0.0))
     d = d0.replace(qpos=carry.qpos, qvel=carry.qvel)
-    d = kinematics.fwd_position(mx, d, prog.plan)  # mjx's, leaner (mjx_rider.kinematics)
+    d = kinematics.fwd_position(mx, d, prog.plan, inv.kin)  # mjx's, leaner (mjx_rider.kinematics)
     # the segment ends' wrench rows or the compact tendon Jacobian, once a step
     with jax.named_scope("tendon_route"):
         g = kinematics.tendon_route(d, prog.plan)
@@ -230,6 +270,7 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
             ref,
             with_dv=prog.cfg.implicit_muscles,
             boost_state=boost,
+            pre=inv.plant,
         )
     d = d.replace(ctrl=po.ctrl, qfrc_applied=po.qfrc_applied)
     d = kinematics.fwd_actuation(mx, d, prog.plan, g)
@@ -240,7 +281,7 @@ def _step(prog: _Program, mx, d0, p, carry: Carry, ref: plant.Reference, veh_ste
     d = d.replace(qacc=qacc)
     d = kinematics.euler(mx, d, prog.plan)
     with jax.named_scope("status"):
-        new_status = _status(st, plant.neck_passive(st, p), d, ps.act)
+        new_status = _status(st, inv.plant.passive, d, ps.act)
         bad = (carry.status > 0) | (new_status > 0)
         status = jnp.where(carry.status > 0, carry.status, new_status)
         fail = jnp.where((carry.status == 0) & (new_status > 0), carry.step, carry.fail_step)
@@ -313,6 +354,10 @@ def _traced_rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive)
     mx = helmet.apply(mx, prog.st.head, p.helmet_mass, p.helmet_com)  # the head wears p's helmet
     d0, carry = _initial(prog, mx, p, drive)
     carry = _tied(carry, p)
+    # what p fixes for every step, once, before the loop (XLA may hoist it from the compiled
+    # loop itself; the trace and the compile would still see it, and JAX would differentiate
+    # it, at every step: benchmarks/results/cpu_loop_invariant.md)
+    inv = _hoisted(prog, mx, p)
     nrec = drive.veh_pos.shape[0] // ne
     # the reflex boost's state depends on the prescribed seat motion only: its whole series
     # here, outside the step loop (mjx_rider.control, the module docstring)
@@ -332,7 +377,7 @@ def _traced_rollout(prog: _Program, mx: mjx.Model, p: RiderParams, drive: Drive)
 
     def block(carry, ref_blk):
         def inner(c, r):
-            return _step(prog, mx, d0, p, c, plant.Reference(*r[:5], drive.t1_drive), *r[5:])
+            return _step(prog, mx, d0, p, c, plant.Reference(*r[:5], drive.t1_drive), *r[5:], inv)
 
         carry, recs = jax.lax.scan(inner, carry, ref_blk)
         return carry, jax.tree_util.tree_map(lambda x: x[0], recs)

@@ -33,6 +33,7 @@ from _helpers import jit_rollout, strong
 from mujoco import mjx
 
 from mjx_rider import batch, helmet, plant, rollout
+from mjx_rider import kinematics as K
 from mjx_rider import params as rp
 from mjx_rider import scenarios as sc
 from mjx_rider.csvio import InputError
@@ -304,6 +305,48 @@ def test_model_derivatives_match_fd(model, dynamics):
 
 
 # ---- rollouts ----------------------------------------------------------------------------------
+
+
+def test_kinematics_given_invariants_matches_edited_native_model(model, hmodel):
+    """``mjx_rider.kinematics`` as the rollout's step runs it: the helmet-dressed model's
+    invariants (``kinematics.invariants``: the bodies' inertial frames and subtree masses, which
+    the rollout works out once before its loop) passed to ``fwd_position``, then
+    ``fwd_velocity``, at random poses; against native MuJoCo with rider_helmet.xml's helmet
+    moved off every axis and reweighed: the mass matrix, the bias forces, the head's subtree
+    centre of mass and inertial frame."""
+    mass, off = 2.2, np.array([0.03, -0.02, 0.05])
+    hj = copy.deepcopy(hmodel.mj)
+    hb, head = hj.body("helmet").id, hmodel.head_body
+    hj.body_pos[hb] = hj.body_ipos[head] + off
+    hj.body_mass[hb] = mass
+    hj.body_inertia[hb] = helmet.SHELL * mass * helmet.RADIUS**2
+    mujoco.mj_setConst(hj, mujoco.MjData(hj))
+    mx, hf, pl = rollout.put_model(model), helmet.head_frame(model.mj, head), K.plan(model.mj)
+
+    @jax.jit
+    def f(mass, com, q, v):
+        mxh = helmet.apply(mx, hf, mass, com)
+        inv = K.invariants(mxh)
+        d = mjx.make_data(mxh).replace(qpos=q, qvel=v)
+        d = K.fwd_velocity(mxh, K.fwd_position(mxh, d, pl, inv), pl)
+        return mjx.full_m(mxh, d), d.qfrc_bias, d.subtree_com[head], d.ximat[head]
+
+    assert K.invariants(helmet.apply(mx, hf, mass, off)).imat is not None  # a traced frame
+    for q, v in _poses(hj, seed=2):
+        full, bias, d = _native(hj, q, v)
+        m_x, bias_x, com_x, ximat_x = (np.asarray(a) for a in f(mass, off, q, v))
+        assert np.abs(m_x - full).max() < MASS_TOL
+        assert np.abs(bias_x - bias).max() < MASS_TOL
+        np.testing.assert_allclose(com_x, d.subtree_com[head], rtol=0, atol=1e-14)
+        # the merged body's principal frame: its inertia in the world is the native pair's
+        rot, lam = ximat_x, np.asarray(helmet.apply(mx, hf, mass, off).body_inertia[head])
+        i_world = np.zeros((3, 3))
+        for b in (head, hb):
+            r = d.xipos[b] - d.subtree_com[head]
+            rb = d.ximat[b].reshape(3, 3)
+            i_world += rb @ np.diag(hj.body_inertia[b]) @ rb.T
+            i_world += hj.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
+        np.testing.assert_allclose(rot @ np.diag(lam) @ rot.T, i_world, atol=1e-13)
 
 
 # slow: ~58 s on the 2 CI cores, over the default suite's budget; runs under -m slow
