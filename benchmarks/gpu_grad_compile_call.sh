@@ -157,6 +157,7 @@ for s in "${steps[@]}"; do
     w_before) rm -rf /tmp/jc_grad_w; b=${BEFORE:-$root/.before/ed5717b}
       [ -f "$b/benchmarks/bench_throughput.py" ] || { echo "== w_before: no $b, skipped"; continue; }
       (here=$b/benchmarks root=$b PYTHONPATH="$b:${PYTHONPATH:-}"
+       "$PYTHON" -c "import mjx_rider.rollout as r; print('== w_before imports', r.__file__)"
        bench w_before /tmp/jc_grad_w "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
          --grad-mode forward) ;;
     u_split) for v in today untied inloop; do
