@@ -156,7 +156,7 @@ for s in "${steps[@]}"; do
         --grad-mode forward --step-variant inloop ;;
     w_before) rm -rf /tmp/jc_grad_w; b=${BEFORE:-$root/.before/ed5717b}
       [ -f "$b/benchmarks/bench_throughput.py" ] || { echo "== w_before: no $b, skipped"; continue; }
-      (here=$b/benchmarks root=$b PYTHONPATH="$b:${PYTHONPATH:-}"
+      (cd "$b" && export PYTHONPATH="$b:${PYTHONPATH:-}" && here=$b/benchmarks root=$b
        "$PYTHON" -c "import mjx_rider.rollout as r; print('== w_before imports', r.__file__)"
        bench w_before /tmp/jc_grad_w "" -- --grad-batches "${QGRAD:-1024}" --paper 0 \
          --grad-mode forward) ;;
