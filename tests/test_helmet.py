@@ -108,6 +108,29 @@ def _native(mj, q, v):
     return full, np.array(d.qfrc_bias), d
 
 
+def _moved_helmet(hmodel, mass, off):
+    """rider_helmet.xml's native model with its helmet body moved to ``off`` from the head's
+    centre of mass and reweighed to ``mass`` (the shell's inertia)."""
+    hj = copy.deepcopy(hmodel.mj)
+    hb, head = hj.body("helmet").id, hmodel.head_body
+    hj.body_pos[hb] = hj.body_ipos[head] + off
+    hj.body_mass[hb] = mass
+    hj.body_inertia[hb] = helmet.SHELL * mass * helmet.RADIUS**2
+    mujoco.mj_setConst(hj, mujoco.MjData(hj))
+    return hj
+
+
+def _pair_inertia(hj, d, head, hb):
+    """The world-frame inertia of native head + helmet about their joint centre of mass."""
+    i_world = np.zeros((3, 3))
+    for b in (head, hb):
+        r = d.xipos[b] - d.subtree_com[head]
+        rot = d.ximat[b].reshape(3, 3)
+        i_world += rot @ np.diag(hj.body_inertia[b]) @ rot.T
+        i_world += hj.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
+    return i_world
+
+
 def _poses(mj, n=4, seed=0):
     rng = np.random.default_rng(seed)
     return [(mj.qpos0 + rng.normal(0, 0.3, mj.nq), rng.normal(0, 1.0, mj.nv)) for _ in range(n)]
@@ -140,12 +163,7 @@ def test_parameters_give_rider_helmet_xml(model, hmodel, xml_helmet, dynamics):
         assert np.abs(bias_x - bias).max() < MASS_TOL
         # head + helmet as one body: mass, centre of mass and inertia about it (world frame)
         np.testing.assert_allclose(com_x, d.subtree_com[head], rtol=0, atol=1e-14)
-        i_world = np.zeros((3, 3))
-        for b in (head, hb):
-            r = d.xipos[b] - d.subtree_com[head]
-            rot = d.ximat[b].reshape(3, 3)
-            i_world += rot @ np.diag(hj.body_inertia[b]) @ rot.T
-            i_world += hj.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
+        i_world = _pair_inertia(hj, d, head, hb)
         mxh = helmet.apply(rollout.put_model(model), helmet.head_frame(model.mj, head), mass, off)
         lam = np.asarray(mxh.body_inertia[head])
         np.testing.assert_allclose(ximat_x @ np.diag(lam) @ ximat_x.T, i_world, atol=1e-15)
@@ -158,12 +176,8 @@ def test_off_axis_helmet_matches_edited_native_model(model, hmodel, dynamics):
     """A 2.2 kg helmet off every axis (its principal frame turns about all three axes): MJX with
     the parameters vs native MuJoCo with rider_helmet.xml's helmet body moved and reweighed."""
     mass, off = 2.2, np.array([0.03, -0.02, 0.05])
-    hj = copy.deepcopy(hmodel.mj)
-    hb, head = hj.body("helmet").id, hmodel.head_body
-    hj.body_pos[hb] = hj.body_ipos[head] + off
-    hj.body_mass[hb] = mass
-    hj.body_inertia[hb] = helmet.SHELL * mass * helmet.RADIUS**2
-    mujoco.mj_setConst(hj, mujoco.MjData(hj))
+    hj = _moved_helmet(hmodel, mass, off)
+    head = hmodel.head_body
     f = dynamics(model)
     mxh = helmet.apply(rollout.put_model(model), helmet.head_frame(model.mj, head), mass, off)
     quat = np.asarray(mxh.body_iquat[head])
@@ -304,9 +318,6 @@ def test_model_derivatives_match_fd(model, dynamics):
         np.testing.assert_allclose(jac[:, i], fd, atol=1e-6 * scale)
 
 
-# ---- rollouts ----------------------------------------------------------------------------------
-
-
 def test_kinematics_given_invariants_matches_edited_native_model(model, hmodel):
     """``mjx_rider.kinematics`` as the rollout's step runs it: the helmet-dressed model's
     invariants (``kinematics.invariants``: the bodies' inertial frames and subtree masses, which
@@ -315,12 +326,8 @@ def test_kinematics_given_invariants_matches_edited_native_model(model, hmodel):
     moved off every axis and reweighed: the mass matrix, the bias forces, the head's subtree
     centre of mass and inertial frame."""
     mass, off = 2.2, np.array([0.03, -0.02, 0.05])
-    hj = copy.deepcopy(hmodel.mj)
+    hj = _moved_helmet(hmodel, mass, off)
     hb, head = hj.body("helmet").id, hmodel.head_body
-    hj.body_pos[hb] = hj.body_ipos[head] + off
-    hj.body_mass[hb] = mass
-    hj.body_inertia[hb] = helmet.SHELL * mass * helmet.RADIUS**2
-    mujoco.mj_setConst(hj, mujoco.MjData(hj))
     mx, hf, pl = rollout.put_model(model), helmet.head_frame(model.mj, head), K.plan(model.mj)
 
     @jax.jit
@@ -340,13 +347,11 @@ def test_kinematics_given_invariants_matches_edited_native_model(model, hmodel):
         np.testing.assert_allclose(com_x, d.subtree_com[head], rtol=0, atol=1e-14)
         # the merged body's principal frame: its inertia in the world is the native pair's
         rot, lam = ximat_x, np.asarray(helmet.apply(mx, hf, mass, off).body_inertia[head])
-        i_world = np.zeros((3, 3))
-        for b in (head, hb):
-            r = d.xipos[b] - d.subtree_com[head]
-            rb = d.ximat[b].reshape(3, 3)
-            i_world += rb @ np.diag(hj.body_inertia[b]) @ rb.T
-            i_world += hj.body_mass[b] * (r @ r * np.eye(3) - np.outer(r, r))
-        np.testing.assert_allclose(rot @ np.diag(lam) @ rot.T, i_world, atol=1e-13)
+        np.testing.assert_allclose(rot @ np.diag(lam) @ rot.T, _pair_inertia(hj, d, head, hb),
+                                   atol=1e-13)
+
+
+# ---- rollouts ----------------------------------------------------------------------------------
 
 
 # slow: ~58 s on the 2 CI cores, over the default suite's budget; runs under -m slow
