@@ -53,6 +53,7 @@
 #              iterations, default 60; I_ARGS more arguments, e.g. "--starts 8 --steps 40" for
 #              gradient_forward) in one process, empty cache; needs the evosax wheels
 #              (benchmarks/README.md)
+#   i_warm     i_one again with i_one's caches (run it after i_one): the second fit of a study
 # Each step runs bench_throughput.py (native MuJoCo baseline rows included) into OUT/<step>/;
 # the results come back as OUT/grad_compile.tar.gz (no PNGs).
 #
@@ -106,13 +107,13 @@ for s in "${steps[@]}"; do
         --variants explicit ;;
     e_paper) rm -rf /tmp/jc_grad_e
       bench e_paper /tmp/jc_grad_e "" -- --grad-batches "" --paper 10000 --paper-seconds 8 ;;
-    i_one) rm -rf /tmp/jc_grad_i
-      echo "== i_one: identifiability --case one (limit $(( $(left) - 10 )) s)"
+    i_one|i_warm) [ "$s" = i_one ] && rm -rf /tmp/jc_grad_i
+      echo "== $s: identifiability --case one, cache /tmp/jc_grad_i (limit $(( $(left) - 10 )) s)"
       MJX_RIDER_JAX_CACHE=/tmp/jc_grad_i PYTHONPATH="$root:${PYTHONPATH:-}" \
         timeout -k 5 "$(( $(left) - 10 ))" "$PYTHON" "$root/experiments/identifiability.py" \
         --case one --methods "${I_METHODS:-cmaes,lm_forward}" --lm-starts 8 --lm-steps "${LM_STEPS:-60}" \
-        --tau-d 0.005 ${I_ARGS:-} --out "$out/i_one" 2>&1 | grep -v warp | tail -40
-      find "$out/i_one" -name 'ckpt_*' -delete ;;
+        --tau-d 0.005 ${I_ARGS:-} --out "$out/$s" 2>&1 | grep -v warp | tail -40
+      find "$out/$s" -name 'ckpt_*' -delete ;;
     j_fulljac) rm -rf /tmp/jc_grad_j
       bench j_fulljac /tmp/jc_grad_j 65536 -- --grad-batches 1024 --paper 0 --before 65536 \
         --variants fulljac ;;
