@@ -270,7 +270,8 @@ def fitted_params(**overrides) -> RiderParams:
     It ran on the head-COM model before its passive recalibration; ``mjx-rider validate`` rates
     it on the shipped model (``fitted`` rows). Several values sit on their bounds (delay,
     tau_act, flexion stiffening, chin gap, muscle_vmax, the boost's three constants):
-    ``experiments/README.md``, *The adopted neck*.
+    ``experiments/README.md``, *The adopted neck*; their standard errors, those on a bound held:
+    *The fit's standard errors* (``experiments/nbdl_fit/fitted_uncertainty.py``).
 
     Not for the paper's scenarios: the boost answers the seat's acceleration (a stand-in for
     bracing and startle, not a published model), and it was fitted to 8-12 g impacts only.

@@ -425,3 +425,64 @@ def test_killed_cmaes_fit_resumes_to_the_same_result(model, tiny, tmp_path, monk
     again = run("run", True)
     np.testing.assert_array_equal(again.z, full.z)
     shutil.rmtree(tmp_path / "full")
+
+
+def test_lag1_autocorrelation_pools_segments_and_matches_an_ar1_process():
+    # two segments: the product across their boundary (1 x -1) must not count
+    segs = [np.ones(3), -np.ones(3)]
+    assert uncertainty.lag1_autocorrelation(segs) == pytest.approx(4 / 6, abs=1e-15)
+    # (L, 2) channels are lagged in time, not across channels
+    two = np.stack([np.ones(4), -np.ones(4)], axis=1)
+    assert uncertainty.lag1_autocorrelation([two]) == pytest.approx(6 / 8, abs=1e-15)
+    rng = np.random.default_rng(1)
+    e = rng.standard_normal(200_000)
+    x = np.empty_like(e)
+    x[0] = e[0]
+    for t in range(1, len(e)):
+        x[t] = 0.8 * x[t - 1] + e[t]
+    assert uncertainty.lag1_autocorrelation([x[:100_000], x[100_000:]]) == pytest.approx(
+        0.8, abs=0.01
+    )
+
+
+def test_bounded_curvature_inside_matches_z_curvature_and_holds_a_bound(model, tiny):
+    """Gauss-Newton standard errors with parameters on bounds (uncertainty.bounded_curvature):
+    - inside the bounds they agree with the search-space curvature mapped by the delta method
+      (another coordinate, other secant steps: within 5 %; 1.2 % measured);
+    - a parameter on a bound is held: the others' errors equal those of a spec without it;
+    - ``pushes`` follows the data: ki held at 7 below the truth's 14 pushes at an upper bound
+      there, not at a lower one."""
+    truth, trial, settings = tiny
+    pt = prepare.prepare_trial(model, trial, settings, 0.1)
+    batch = make_batch(model, [pt.scenario], settings)
+    spec = _spec(truth)
+    v = np.asarray(spec.values(truth), np.float64)
+    bc = uncertainty.bounded_curvature(spec, v, batch, [pt], chunk_size=8)
+    assert np.all(bc.at_bound == 0) and np.all(np.isfinite(bc.std)) and bc.rollouts == 7
+    assert 0.0 < bc.rms < 2 * NOISE and 0.0 <= bc.n_eff <= bc.n_points
+    z = np.asarray(spec.z_of_values(v), np.float64)
+    r0 = uncertainty.residual_fn(spec, batch, [pt], chunk_size=8)(z[None])[0]
+    cu = uncertainty.curvature(spec, z, r0, batch, [pt], chunk_size=8)
+    _, _, std_z = uncertainty.delta_method(spec, z, np.asarray(cu.cov))
+    np.testing.assert_allclose(bc.std, std_z, rtol=0.05)
+    np.testing.assert_allclose(np.diag(bc.corr), 1.0, rtol=1e-9)
+
+    held = truth._replace(flexor=truth.flexor._replace(ki=7.0))
+    two = ParamSpec((Free("flexor.kp", 0.5, 50.0, log=True), Free("delay", 0.0, 0.1)), base=held)
+    ref = uncertainty.bounded_curvature(two, [v[0], v[2]], batch, [pt], chunk_size=8)
+    for lo, hi, side, pushes in ((0.0, 7.0, 1, True), (7.0, 50.0, -1, False)):
+        three = ParamSpec(
+            (
+                Free("flexor.kp", 0.5, 50.0, log=True),
+                Free("flexor.ki", lo, hi),
+                Free("delay", 0.0, 0.1),
+            ),
+            base=held,
+        )
+        got = uncertainty.bounded_curvature(three, [v[0], 7.0, v[2]], batch, [pt], chunk_size=8)
+        assert list(got.at_bound) == [0, side, 0]
+        assert np.isnan(got.std[1]) and np.all(np.isnan(got.corr[1]))
+        # s^2 divides by N - 2 in both: the same inside block, the same secants
+        np.testing.assert_allclose(got.std[[0, 2]], ref.std, rtol=1e-9)
+        assert bool(got.pushes[1]) is pushes, (lo, hi, got.slope[1])
+        assert not got.pushes[0] and not got.pushes[2]

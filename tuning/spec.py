@@ -245,6 +245,18 @@ class ParamSpec:
         u = jnp.clip((w - a) / (b - a), margin, 1.0 - margin)
         return _logit(u)
 
+    def unit_of_values(self, v) -> np.ndarray:
+        """Values (..., dim) -> their place in the mapped range, ``u`` in [0, 1] at the
+        bounds (``(v - lo) / (hi - lo)``, or of ``log v`` for log entries; numpy, no clip)."""
+        v = np.asarray(v, np.float64)
+        w = np.where(self._log, np.log(np.where(self._log, np.maximum(v, 1e-300), 1.0)), v)
+        return (w - self._a) / (self._b - self._a)
+
+    def values_of_unit(self, u) -> np.ndarray:
+        """The inverse of :meth:`unit_of_values` (numpy)."""
+        w = self._a + (self._b - self._a) * np.asarray(u, np.float64)
+        return np.where(self._log, np.exp(np.where(self._log, w, 0.0)), w)
+
     def init_values(self) -> np.ndarray:
         """Inits in parameter units (``init`` or the base value), before the margin clip."""
         base = np.asarray(self.values(self.base), float)

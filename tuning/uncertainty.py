@@ -18,6 +18,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from types import SimpleNamespace
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -62,17 +63,25 @@ def residual_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[PreparedTrial]
 
     def fn(zs):
         zs = jnp.asarray(np.asarray(zs, np.float64).astype(dtype))
-        res = batch.run(jax.vmap(spec.to_params)(zs), chunk_size=chunk_size, progress=progress)
-        heads = np.asarray(res.values.head)
-        rows = []
-        for i in range(heads.shape[0]):
-            outs = [SimpleNamespace(head=heads[i, m, : batch.infos[m].n_rec])
-                    for m in range(len(prepared))]
-            r = residuals(prepared, outs)
-            rows.append(r if np.all(res.status[i] == 0) else np.full_like(r, np.nan))
-        return np.asarray(rows, np.float64)
+        return _residual_rows(batch, prepared, jax.vmap(spec.to_params)(zs), chunk_size,
+                              progress)
 
     return fn
+
+
+def _residual_rows(batch: Batch, prepared: Sequence[PreparedTrial], params, chunk_size,
+                   progress) -> np.ndarray:
+    """(K, N) pooled residuals of a batch of K parameter sets; NaN rows where a rollout
+    failed."""
+    res = batch.run(params, chunk_size=chunk_size, progress=progress)
+    heads = np.asarray(res.values.head)
+    rows = []
+    for i in range(heads.shape[0]):
+        outs = [SimpleNamespace(head=heads[i, m, : batch.infos[m].n_rec])
+                for m in range(len(prepared))]
+        r = residuals(prepared, outs)
+        rows.append(r if np.all(res.status[i] == 0) else np.full_like(r, np.nan))
+    return np.asarray(rows, np.float64)
 
 
 def residual_jacobian_fn(spec: ParamSpec, batch: Batch, prepared: Sequence[PreparedTrial]):
@@ -183,3 +192,127 @@ def curvature(spec: ParamSpec, z, r0, batch: Batch, prepared: Sequence[PreparedT
         return m0 + 0.5 * d @ H @ d
 
     return curvature_uncertainty(quad, z_j, n_points=N)
+
+
+# ------------------------------------------------------------------------------------------------
+# at a point with parameters on their bounds
+# ------------------------------------------------------------------------------------------------
+class BoundedCurvature(NamedTuple):
+    """Gauss-Newton standard errors at a point where some parameters sit on their bounds
+    (:func:`bounded_curvature`); arrays over the spec's free parameters, in their units."""
+
+    values: np.ndarray  # (dim,) the point
+    at_bound: np.ndarray  # (dim,) -1 on the lower bound, +1 on the upper, 0 inside
+    std: np.ndarray  # (dim,) standard errors of the inside ones (NaN on a bound)
+    std_ar1: np.ndarray  # (dim,) the same with the residuals' lag-1 autocorrelation allowed for
+    corr: np.ndarray  # (dim, dim) their correlations (NaN rows and columns on a bound)
+    slope: np.ndarray  # (dim,) d(mean squared residual)/d value (one-sided, inward, on a bound)
+    pushes: np.ndarray  # (dim,) bool: on a bound, and the data would move it past the bound
+    rms: float  # the residuals' RMS at the point
+    rho: float  # lag-1 autocorrelation of the residuals within each trial
+    n_points: int
+    n_eff: float  # n_points (1 - rho) / (1 + rho)
+    eigvals: np.ndarray  # of the inside block's J^T J, in unit coordinates
+    rollouts: int  # parameter sets run (each over every trial)
+
+
+def lag1_autocorrelation(segments: Sequence[np.ndarray]) -> float:
+    """Pooled lag-1 autocorrelation of residual series: ``sum r_t r_(t+1) / sum r_t^2`` over
+    ``segments``, each (L,) or (L, channels) in time order (one per trial; no product across a
+    segment's end or between channels)."""
+    num = den = 0.0
+    for seg in segments:
+        seg = np.asarray(seg, np.float64)
+        seg = seg.reshape(len(seg), -1)
+        num += float(np.sum(seg[:-1] * seg[1:]))
+        den += float(np.sum(seg * seg))
+    return num / den if den > 0 else 0.0
+
+
+def bounded_curvature(spec: ParamSpec, values, batch: Batch, prepared: Sequence[PreparedTrial],
+                      h: float = 0.01, bound_tol: float = 1e-3, chunk_size: int | None = None,
+                      progress: bool = False) -> BoundedCurvature:
+    """Gauss-Newton standard errors of ``spec``'s free parameters at ``values`` (parameter
+    units) for the pooled tracking residuals of ``prepared``, where some may sit on a bound.
+
+    :func:`curvature` works in the search's unconstrained ``z``, where a value on a bound is at
+    infinity (the sigmoid is flat there, and a fit's ``init_z`` moves it 1 % inside). Here the
+    Jacobian is taken in the unit coordinate ``u`` of each bound interval
+    (:meth:`ParamSpec.unit_of_values`): central secants ``+-h`` inside, one-sided ``h`` inward
+    within ``h`` of a bound. A parameter within ``bound_tol`` of a bound (in ``u``) is held
+    there, the active-constraint treatment: the covariance is ``s^2 (J_I^T J_I)^-1`` of the
+    inside ones ``I`` only, ``s^2 = sum r^2 / (N - |I|)``, mapped to parameter units. For each
+    parameter on a bound, ``slope`` is the mean squared residual's one-sided derivative
+    inward, and ``pushes`` says whether it rises inward (the data would take it past the bound).
+
+    ``std`` assumes independent residuals. Measured kinematics sampled faster than their error
+    decorrelates are not: ``std_ar1`` scales it by ``sqrt((1 + rho) / (1 - rho))``, the
+    variance inflation of a regression with AR(1) errors of lag-1 correlation ``rho``
+    (:func:`lag1_autocorrelation` of the residuals at ``values``), an estimate of the same
+    order, not an exact interval. Every rollout (1 + 2 x inside + bounds) runs in one batch.
+    """
+    v0 = np.asarray(values, np.float64).reshape(spec.dim)
+    u0 = spec.unit_of_values(v0)
+    if np.any(u0 < -1e-9) or np.any(u0 > 1 + 1e-9):
+        bad = [f"{n}={x:g}" for n, x, u in zip(spec.names, v0, u0, strict=True)
+               if not -1e-9 <= u <= 1 + 1e-9]
+        raise ValueError(f"bounded_curvature: values outside their bounds: {', '.join(bad)}")
+    u0 = np.clip(u0, 0.0, 1.0)
+    at = np.where(u0 <= bound_tol, -1, np.where(u0 >= 1 - bound_tol, 1, 0))
+    rows, plan = [u0], []  # plan: (j, +row, -row or None, step)
+    for j in range(spec.dim):
+        lo_room, hi_room = u0[j] >= h, u0[j] <= 1 - h
+        e = np.zeros(spec.dim)
+        e[j] = h
+        if lo_room and hi_room:
+            rows += [u0 + e, u0 - e]
+            plan.append((j, len(rows) - 2, len(rows) - 1, 2 * h))
+        else:  # one-sided, inward
+            s = 1.0 if not lo_room else -1.0
+            rows.append(u0 + s * e)
+            plan.append((j, len(rows) - 1, None, s * h))
+    vs = spec.values_of_unit(np.asarray(rows))
+    vs[0] = v0  # the point itself, exactly
+    dtype = jnp.zeros(()).dtype
+    params = spec.from_values(jnp.asarray(vs.astype(dtype)))
+    R = _residual_rows(batch, prepared, params, chunk_size, progress)
+    r0 = R[0]
+    if not np.all(np.isfinite(R)):
+        bad = sorted({spec.names[j] for j, a, b, _ in plan
+                      if not np.all(np.isfinite(R[a])) or (b is not None
+                                                          and not np.all(np.isfinite(R[b])))})
+        raise ValueError("bounded_curvature: a rollout failed at the point or its secants "
+                         f"({', '.join(bad) or 'the point itself'})")
+    N = r0.size
+    Ju = np.empty((N, spec.dim))
+    for j, a, b, step in plan:
+        Ju[:, j] = (R[a] - (R[b] if b is not None else r0)) / step
+    # du/dv: 1 / (b - a) for linear entries, 1 / ((b - a) v) for log ones
+    dudv = 1.0 / ((spec._b - spec._a) * np.where(spec._log, v0, 1.0))
+    slope = 2.0 / N * (Ju.T @ r0) * dudv  # d mean(r^2) / d v
+    inward = np.where(at < 0, 1.0, -1.0)
+    pushes = (at != 0) & (slope * inward > 0)
+    inside = np.flatnonzero(at == 0)
+    JI = Ju[:, inside]
+    A = JI.T @ JI
+    eig = np.linalg.eigvalsh(A) if inside.size else np.zeros(0)
+    s2 = float(r0 @ r0) / max(N - inside.size, 1)
+    cov_u = s2 * np.linalg.pinv(A) if inside.size else np.zeros((0, 0))
+    D = 1.0 / dudv[inside]
+    cov = D[:, None] * cov_u * D[None, :]
+    std = np.full(spec.dim, np.nan)
+    std[inside] = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    corr = np.full((spec.dim, spec.dim), np.nan)
+    if inside.size:
+        d = np.sqrt(np.maximum(np.diag(cov), 1e-300))
+        corr[np.ix_(inside, inside)] = cov / np.outer(d, d)
+    segments, k = [], 0  # residuals() ravels each trial's (L, channels) block in time order
+    for pt in prepared:
+        segments.append(r0[k:k + pt.n_residuals].reshape(len(pt.t), -1))
+        k += pt.n_residuals
+    rho = lag1_autocorrelation(segments)
+    rho_c = min(max(rho, 0.0), 1.0 - 1e-12)
+    return BoundedCurvature(
+        values=v0, at_bound=at, std=std, std_ar1=std * np.sqrt((1 + rho_c) / (1 - rho_c)),
+        corr=corr, slope=slope, pushes=pushes, rms=float(np.sqrt(np.mean(r0**2))), rho=rho,
+        n_points=N, n_eff=N * (1 - rho_c) / (1 + rho_c), eigvals=eig, rollouts=len(rows))
