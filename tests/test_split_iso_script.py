@@ -15,7 +15,7 @@ def _files(tmp_path, seed=0):
     role = {n: ("holdout" if k % 4 == 3 else "fit") for k, (n, _) in enumerate(runs)}
     nbdl = {}
     for n, s in runs:
-        for which in ("default", "passive"):  # only the validated set's rows count
+        for which in ("default", "passive", "fitted"):  # only the chosen rows count
             nbdl[f"{n} {which}"] = {"severity": s, "iso18571": float(rng.uniform(0.5, 0.9)),
                                     "peak_deg": float(rng.uniform(60, 90)),
                                     "rms_deg": float(rng.uniform(5, 15))}
@@ -51,3 +51,17 @@ def test_split_iso_names_the_file_when_the_arguments_are_swapped(tmp_path):
         mod.main([str(val), str(fit)])
     with pytest.raises(SystemExit, match=r"result\.json: no details\.nbdl entry"):
         mod.split(fit, mod.roles(fit))
+
+
+def test_split_iso_rates_the_fitted_rows_when_asked(tmp_path):
+    mod = load_experiment("nbdl_fit/split_iso")
+    fit, val, nbdl, role = _files(tmp_path, seed=1)
+    rows = mod.split(val, mod.roles(fit), "fitted")
+    held = [v["iso18571"] for k, v in nbdl.items()
+            if k.endswith(" fitted") and role[k.rsplit(" ", 1)[0]] == "holdout"]
+    np.testing.assert_allclose(rows[-1]["iso"], np.mean(held))
+    assert rows[-1]["iso"] != mod.split(val, mod.roles(fit))[-1]["iso"]
+    val.write_text(json.dumps({"details": {"nbdl": {k: v for k, v in nbdl.items()
+                                                    if not k.endswith(" fitted")}}}))
+    with pytest.raises(SystemExit, match=r"validation\.json: no NBDL rows 'fitted'"):
+        mod.split(val, mod.roles(fit), "fitted")

@@ -4,7 +4,8 @@
 
 ``FIT_RESULT.json`` (a ``mjx-rider fit`` result) says which runs were fitted and which held out
 (``trials[].role``); each ``validation.json`` (``mjx-rider validate``) holds every NBDL run's ISO/TS
-18571 rating, peak and RMS (``details.nbdl``, the ``default`` rows: the parameters validated).
+18571 rating, peak and RMS (``details.nbdl``, the ``default`` rows: the parameters validated;
+``--rows fitted``: the ``fitted`` rows, validate's ``--fitted`` set).
 Prints, per file, severity and role, the number of runs and their mean ISO, peak and RMS, and the
 mean ISO of all held-out runs. A run of the validation that the fit does not list is an error.
 """
@@ -35,9 +36,14 @@ def roles(fit_result: Path) -> dict[str, str]:
     return {t["name"]: t["role"] for t in trials}
 
 
-def split(validation: Path, role_of: dict[str, str]) -> list[dict]:
+def split(validation: Path, role_of: dict[str, str], rows: str = "default") -> list[dict]:
+    """Per severity and role, the mean rating of the validation's ``rows`` (``default``: the
+    parameters validated; ``fitted``: the ``--fitted`` set's rows)."""
     nbdl = _entry(validation, "details", "nbdl", what="a mjx-rider validate validation.json")
-    runs = {k.rsplit(" ", 1)[0]: v for k, v in nbdl.items() if k.endswith(" default")}
+    runs = {k.rsplit(" ", 1)[0]: v for k, v in nbdl.items() if k.endswith(f" {rows}")}
+    if not runs:
+        raise SystemExit(f"{validation}: no NBDL rows '{rows}' (validate's --fitted rows are "
+                         "'fitted', its --params rows 'default')")
     unknown = sorted(set(runs) - set(role_of))
     if unknown:
         raise SystemExit(f"{validation}: runs {unknown} are not in the fit's trials")
@@ -60,11 +66,14 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("fit_result", type=Path)
     ap.add_argument("validation", type=Path, nargs="+")
+    ap.add_argument("--rows", choices=("default", "fitted"), default="default",
+                    help="which rows of each validation: 'default' (the --params set, the "
+                         "default) or 'fitted' (the --fitted set)")
     a = ap.parse_args(argv)
     role_of = roles(a.fit_result)
     for v in a.validation:
         print(f"{v}:")
-        for r in split(v, role_of):
+        for r in split(v, role_of, a.rows):
             extra = (f" peak {r['peak_deg']:6.1f} deg  RMS {r['rms_deg']:5.1f} deg"
                      if "peak_deg" in r else "")
             head = f"  {r['severity']:>4s} {r['role']:9s} {r['runs']:2d} runs"
