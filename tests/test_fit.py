@@ -486,3 +486,31 @@ def test_bounded_curvature_inside_matches_z_curvature_and_holds_a_bound(model, t
         np.testing.assert_allclose(got.std[[0, 2]], ref.std, rtol=1e-9)
         assert bool(got.pushes[1]) is pushes, (lo, hi, got.slope[1])
         assert not got.pushes[0] and not got.pushes[2]
+
+
+def test_cmaes_fit_reports_gauss_newton_errors_beside_its_spread(model, tiny, tmp_path):
+    """A CMA-ES fit's report (report.md, result.json) carries the Gauss-Newton errors at its
+    result with the parameters on a bound held: the numbers bounded_curvature gives at the
+    reported values, in the files the user reads."""
+    truth, trial, settings = tiny
+    spec = _spec(truth)
+    cfg = FitConfig(settings=settings, lead_in=0.1, plots=False)
+    search = SearchConfig("cmaes", popsize=4, generations=2, sigma0=0.3, seed=3)
+    rep = fit(model, [trial], spec, search, cfg, RunConfig(tmp_path, progress=False))
+    res = json.loads((tmp_path / "result.json").read_text())
+    gn = res["uncertainty"]["bounded"]
+    assert res["uncertainty"]["kind"] == "population" and "error" not in gn
+    pt = prepare.prepare_trial(model, trial, settings, 0.1)
+    want = uncertainty.bounded_curvature(
+        spec, rep.values, make_batch(model, [pt.scenario], settings), [pt]
+    )
+    np.testing.assert_allclose(gn["std"], want.std, rtol=1e-8)
+    np.testing.assert_allclose(gn["std_ar1"], want.std_ar1, rtol=1e-8)
+    assert gn["at_bound"] == [0, 0, 0] and gn["rollouts"] == 7
+    lines = (tmp_path / "report.md").read_text().splitlines()
+    assert "std (Gauss-Newton, parameters on a bound held)" in lines[2]
+    row = next(r for r in lines if r.startswith("| delay |"))
+    cells = [c.strip() for c in row.strip("|").split("|")]
+    assert cells[4] == f"{want.std[2]:.3g}" and cells[5] == f"{want.std_ar1[2]:.3g}"
+    assert cells[6] == "-"
+    assert any(r.startswith("Gauss-Newton errors at the result:") for r in lines)

@@ -220,10 +220,37 @@ def _uncertainty(spec, fitted: _Fitted, search_cfg, cfg: FitConfig, model, progr
         z_std = nan
     values, cov, std = delta_method(spec, best_z, np.diag(np.where(np.isfinite(z_std),
                                                                    z_std**2, np.inf)))
+    if batch is None:
+        batch = _jacobian_batch(model, fit_prep, prepared, cfg.settings)
     return values, std, z_std, {
         "kind": "population", "z_std": z_std, "cov": cov,
         "note": "CMA-ES final search-distribution spread (sigma sqrt(diag C)), delta method "
-                "through spec.to_params; a sensitivity measure, not a confidence interval"}
+                "through spec.to_params; a sensitivity measure, not a confidence interval",
+        "bounded": _bounded(spec, values, batch, fit_prep, progress)}
+
+
+def _bounded(spec, values, batch, fit_prep, progress) -> dict:
+    """The Gauss-Newton standard errors at ``values`` with the parameters on a bound held
+    (:func:`tuning.uncertainty.bounded_curvature`) as the result's record, or the reason they
+    could not be computed (a rollout failed at the result or its secants)."""
+    from tuning.uncertainty import bounded_curvature
+
+    if progress:
+        print(f"uncertainty: {2 * spec.dim + 1} rollouts of {len(fit_prep)} trial(s) for the "
+              "Gauss-Newton errors at the result (--no-uncertainty skips it)...",
+              file=sys.stderr, flush=True)
+    try:
+        bc = bounded_curvature(spec, values, batch, fit_prep, progress=progress)
+    except ValueError as e:
+        return {"error": str(e)}
+    return {
+        "std": bc.std, "std_ar1": bc.std_ar1, "at_bound": bc.at_bound, "pushes": bc.pushes,
+        "slope": bc.slope, "corr": bc.corr, "rho": bc.rho, "n_points": bc.n_points,
+        "n_eff": bc.n_eff, "rms_deg": bc.rms, "rollouts": bc.rollouts,
+        "note": "Gauss-Newton curvature of the pooled tracking residuals at the result, in each "
+                "parameter's bound interval, the parameters on a bound (within 0.5 % of it) "
+                "held there; std assumes independent residuals, std_ar1 allows for their lag-1 "
+                "autocorrelation rho; pushes: on a bound, and the tracking error falls past it"}
 
 
 def _trial_reports(order: Sequence[PreparedTrial], sims, held_names, rd: RunDir | None,

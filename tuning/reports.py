@@ -106,11 +106,29 @@ class FitReport:
                 f"loss over fit trials {self.loss:.4g} (objective "
                 + ", ".join(f"{k}={v:g}" for k, v in obj.items())
                 + "; the tracking RMS per trial is in the table below)")
+        gn = self.uncertainty.get("bounded") or {}
+        gn_cols = "std" in gn
+        extra = (" std (Gauss-Newton, parameters on a bound held) | the same, autocorrelated "
+                 "residuals | on a bound |") if gn_cols else ""
         lines = [f"# Fit ({self.method}): {head}", "",
-                 f"| parameter | value | {col} | bounds |", "|---|---|---|---|"]
-        for n, d in self.free().items():
+                 f"| parameter | value | {col} | bounds |{extra}",
+                 "|---|---|---|---|" + ("---|---|---|" if gn_cols else "")]
+        for i, (n, d) in enumerate(self.free().items()):
             std = "-" if d["std"] is None else f"{d['std']:.3g}"
-            lines.append(f"| {n} | {d['value']:.5g} | {std} | [{d['lo']:g}, {d['hi']:g}] |")
+            row = f"| {n} | {d['value']:.5g} | {std} | [{d['lo']:g}, {d['hi']:g}] |"
+            if gn_cols:
+                side = int(gn["at_bound"][i])
+                where = "-" if side == 0 else (
+                    ("lower" if side < 0 else "upper")
+                    + (", the data push past it" if gn["pushes"][i] else ""))
+                row += (f" {_cell(gn['std'][i])} | {_cell(gn['std_ar1'][i])} | {where} |")
+            lines.append(row)
+        if gn_cols:
+            lines += ["", f"Gauss-Newton errors at the result: {gn['n_points']} residuals, RMS "
+                      f"{gn['rms_deg']:.3g} deg, lag-1 autocorrelation {gn['rho']:.3f} (about "
+                      f"{gn['n_eff']:.0f} independent ones)."]
+        elif "error" in gn:
+            lines += ["", f"Gauss-Newton errors at the result: not computed ({gn['error']})."]
         peak_chans = [c for c in CHANNELS if any(c in (t.peaks or {}) for t in self.trials)]
         peak_cols = "".join(f" {c} peak, simulated / measured (deg) | its time (ms) |"
                             for c in peak_chans)
@@ -149,6 +167,10 @@ def _num(x) -> float | None:
 
 def _fmt(x) -> str:
     return "-" if x is None or not math.isfinite(x) else f"{x:.4g}"
+
+
+def _cell(x) -> str:
+    return "-" if x is None or not math.isfinite(float(x)) else f"{float(x):.3g}"
 
 
 

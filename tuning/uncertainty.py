@@ -8,7 +8,9 @@
   It assumes independent residuals of one common variance; measured signals sampled faster than
   their noise decorrelates make it too small.
 * ``cmaes`` fits: the final search distribution's spread (``population_uncertainty``): a
-  sensitivity measure, not a confidence interval.
+  sensitivity measure, not a confidence interval; and beside it the Gauss-Newton errors at the
+  result in each parameter's bound interval, the parameters on a bound held there
+  (:func:`bounded_curvature`, also usable at any point, e.g. a shipped parameter set).
 
 Both are mapped from the spec's unconstrained ``z`` to parameter units by the delta method
 (:func:`delta_method`).
@@ -230,7 +232,7 @@ def lag1_autocorrelation(segments: Sequence[np.ndarray]) -> float:
 
 
 def bounded_curvature(spec: ParamSpec, values, batch: Batch, prepared: Sequence[PreparedTrial],
-                      h: float = 0.01, bound_tol: float = 1e-3, chunk_size: int | None = None,
+                      h: float = 0.01, bound_tol: float = 5e-3, chunk_size: int | None = None,
                       progress: bool = False) -> BoundedCurvature:
     """Gauss-Newton standard errors of ``spec``'s free parameters at ``values`` (parameter
     units) for the pooled tracking residuals of ``prepared``, where some may sit on a bound.
