@@ -514,3 +514,10 @@ def test_cmaes_fit_reports_gauss_newton_errors_beside_its_spread(model, tiny, tm
     assert cells[4] == f"{want.std[2]:.3g}" and cells[5] == f"{want.std_ar1[2]:.3g}"
     assert cells[6] == "-"
     assert any(r.startswith("Gauss-Newton errors at the result:") for r in lines)
+
+
+def test_bounded_curvature_names_a_value_outside_its_bounds():
+    spec = ParamSpec((Free("flexor.kp", 0.5, 50.0, log=True), Free("delay", 0.0, 0.1)),
+                     base=rp.default_params())
+    with pytest.raises(ValueError, match=r"outside their bounds: delay=0\.2$"):
+        uncertainty.bounded_curvature(spec, [5.0, 0.2], None, [])

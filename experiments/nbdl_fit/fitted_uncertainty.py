@@ -152,8 +152,11 @@ def main(argv=None) -> int:
     values = np.asarray(spec.values(point), np.float64)
     print(f"{len(prepared)} fitted runs, {spec.dim} parameters, "
           f"{'float32' if a.float32 else 'float64'}; rolling out...", file=sys.stderr, flush=True)
-    bc = bounded_curvature(spec, values, batch, prepared, h=a.h, bound_tol=a.bound_tol,
-                           progress=True)
+    try:
+        bc = bounded_curvature(spec, values, batch, prepared, h=a.h, bound_tol=a.bound_tol,
+                               progress=True)
+    except ValueError as e:  # values outside the fit's bounds, or a failed rollout
+        raise SystemExit(f"{a.params} against the spec of {fit_path}: {e}") from None
     wall = time.perf_counter() - t0
     names = list(spec.names)
     out = Path(a.out)
