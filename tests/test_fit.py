@@ -521,3 +521,16 @@ def test_bounded_curvature_names_a_value_outside_its_bounds():
                      base=rp.default_params())
     with pytest.raises(ValueError, match=r"outside their bounds: delay=0\.2$"):
         uncertainty.bounded_curvature(spec, [5.0, 0.2], None, [])
+
+
+def test_bounded_curvature_takes_a_float32_value_one_ulp_past_its_bound(model, tiny):
+    """A CMA-ES result on a log bound comes back from float32 as exp(log lo), which may round
+    under lo: that is on the bound (held there), not outside it."""
+    truth, trial, settings = tiny
+    pt = prepare.prepare_trial(model, trial, settings, 0.1)
+    batch = make_batch(model, [pt.scenario], settings)
+    spec = ParamSpec((Free("tau_act", 0.005, 0.05, log=True),), base=truth)
+    v = float(np.float32(0.005) * np.float32(1 - 2**-23))
+    assert v < 0.005
+    bc = uncertainty.bounded_curvature(spec, [v], batch, [pt], chunk_size=8)
+    assert list(bc.at_bound) == [-1] and np.isnan(bc.std[0]) and bc.rollouts == 2

@@ -255,9 +255,10 @@ def bounded_curvature(spec: ParamSpec, values, batch: Batch, prepared: Sequence[
     """
     v0 = np.asarray(values, np.float64).reshape(spec.dim)
     u0 = spec.unit_of_values(v0)
-    if np.any(u0 < -1e-9) or np.any(u0 > 1 + 1e-9):
+    tol = 1e-6  # float32 rounding of a value on its bound (e.g. exp(log lo) one ulp under lo)
+    if np.any(u0 < -tol) or np.any(u0 > 1 + tol):
         bad = [f"{n}={x:g}" for n, x, u in zip(spec.names, v0, u0, strict=True)
-               if not -1e-9 <= u <= 1 + 1e-9]
+               if not -tol <= u <= 1 + tol]
         raise ValueError(f"bounded_curvature: values outside their bounds: {', '.join(bad)}")
     u0 = np.clip(u0, 0.0, 1.0)
     at = np.where(u0 <= bound_tol, -1, np.where(u0 >= 1 - bound_tol, 1, 0))
