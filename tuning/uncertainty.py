@@ -243,15 +243,17 @@ def bounded_curvature(spec: ParamSpec, values, batch: Batch, prepared: Sequence[
     (:meth:`ParamSpec.unit_of_values`): central secants ``+-h`` inside, one-sided ``h`` inward
     within ``h`` of a bound. A parameter within ``bound_tol`` of a bound (in ``u``) is held
     there, the active-constraint treatment: the covariance is ``s^2 (J_I^T J_I)^-1`` of the
-    inside ones ``I`` only, ``s^2 = sum r^2 / (N - |I|)``, mapped to parameter units. For each
-    parameter on a bound, ``slope`` is the mean squared residual's one-sided derivative
-    inward, and ``pushes`` says whether it rises inward (the data would take it past the bound).
+    inside ones ``I`` only, ``s^2 = sum r^2 / (N - |I|)``, mapped to parameter units.
+    ``slope`` is d(mean squared residual)/d value for every parameter (one-sided where its
+    secant is), and for one on a bound ``pushes`` says whether that error rises inward (the
+    data would take it past the bound).
 
     ``std`` assumes independent residuals. Measured kinematics sampled faster than their error
     decorrelates are not: ``std_ar1`` scales it by ``sqrt((1 + rho) / (1 - rho))``, the
     variance inflation of a regression with AR(1) errors of lag-1 correlation ``rho``
     (:func:`lag1_autocorrelation` of the residuals at ``values``), an estimate of the same
-    order, not an exact interval. Every rollout (1 + 2 x inside + bounds) runs in one batch.
+    order, not an exact interval. Every rollout (the point and its at most 2 dim secants) runs
+    in one batch.
     """
     v0 = np.asarray(values, np.float64).reshape(spec.dim)
     u0 = spec.unit_of_values(v0)
