@@ -126,7 +126,7 @@ class FitReport:
         if gn_cols:
             lines += ["", f"Gauss-Newton errors at the result: {gn['n_points']} residuals, RMS "
                       f"{gn['rms_deg']:.3g} deg, lag-1 autocorrelation {gn['rho']:.3f} (about "
-                      f"{gn['n_eff']:.0f} independent ones)."]
+                      f"{gn['n_eff']:.2g} independent ones)."]
         elif "error" in gn:
             lines += ["", f"Gauss-Newton errors at the result: not computed ({gn['error']})."]
         peak_chans = [c for c in CHANNELS if any(c in (t.peaks or {}) for t in self.trials)]

@@ -172,7 +172,7 @@ def main(argv=None) -> int:
         f"({', '.join(p.stem for p in paths)}), relative to onset, {cfg['lead_in_s']} s lead-in, "
         f"record every {settings.record_every} steps, as in `{_shown(fit_path)}`\n"
         f"- {bc.n_points} residuals, RMS {bc.rms:.3f} deg; lag-1 autocorrelation {bc.rho:.4f}, "
-        f"so about {bc.n_eff:.0f} independent ones (the AR(1) column scales the std by "
+        f"so about {bc.n_eff:.2g} independent ones (the AR(1) column scales the std by "
         f"{np.sqrt((1 + bc.rho) / (1 - bc.rho)):.1f})\n"
         f"- {inside} parameters inside their bounds, {spec.dim - inside} on a bound (within "
         f"{a.bound_tol:g} of its interval); secant step {a.h:g} of each interval; condition "
