@@ -47,3 +47,24 @@ def test_table_states_follow_the_arrays():
     assert [c[3] for c in cells] == ["inside", "on its lower bound", "on its upper bound"]
     assert cells[0][4:6] == ["0.25", "2.5"] and cells[0][7] == "-"
     assert cells[1][4] == "-" and cells[1][7] == "yes" and cells[2][7] == "no"
+
+
+def test_bound_costs_move_each_pushed_bound_outward_by_a_tenth():
+    mod = load_experiment("nbdl_fit/fitted_uncertainty")
+    spec = ParamSpec((Free("delay", 0.025, 0.11), Free("tau_act", 0.005, 0.05, log=True),
+                      Free("flexor.kp", 0.5, 50.0, log=True)), base=rp.default_params())
+    nan = np.nan
+    bc = BoundedCurvature(
+        values=np.array([0.025, 0.05, 50.0]), at_bound=np.array([-1, 1, 1]),
+        std=np.full(3, nan), std_ar1=np.full(3, nan), corr=np.full((3, 3), nan),
+        slope=np.array([1000.0, -20.0, 0.5]), pushes=np.array([True, True, False]), rms=3.0,
+        rho=0.5, n_points=10, n_eff=3.3, eigvals=np.zeros(0), rollouts=4)
+    costs = mod.bound_costs(spec, bc)
+    assert [c["name"] for c in costs] == ["delay", "tau_act"]  # kp is not pushed
+    assert costs[0]["moved"] == pytest.approx(0.025 - 0.0085)
+    assert costs[0]["d_mse"] == pytest.approx(1000.0 * -0.0085)
+    assert costs[1]["moved"] == pytest.approx(0.05 * 10 ** 0.1)  # a tenth of a decade up
+    assert costs[1]["d_mse"] == pytest.approx(-20.0 * 0.05 * (10 ** 0.1 - 1))
+    text = mod._costs_text(costs, 3.0, 0.1)
+    tot = costs[0]["d_mse"] + costs[1]["d_mse"]
+    assert f"| all together | | | {tot:+.3g} | {np.sqrt(9.0 + tot):.3f} |" in text

@@ -93,6 +93,44 @@ def _table(spec, bc, names) -> str:
     return "\n".join(lines)
 
 
+def bound_costs(spec, bc, frac: float = 0.1) -> list[dict]:
+    """For each parameter on a bound that the data push against: the mean squared residual's
+    change, linearised by its one-sided slope, if that bound moved ``frac`` of the parameter's
+    interval outward (in the spec's unit coordinate: log entries by a factor). An estimate of
+    what the bound costs the fit, not a rollout past it."""
+    import numpy as np
+
+    out = []
+    for j in np.flatnonzero(bc.pushes):
+        f, v, side = spec.free[j], float(bc.values[j]), int(bc.at_bound[j])
+        if f.log:
+            moved = v * float(np.exp(frac * np.log(f.hi / f.lo) * side))
+        else:
+            moved = v + frac * (f.hi - f.lo) * side
+        out.append({"name": spec.names[j], "value": v, "moved": moved,
+                    "d_mse": float(bc.slope[j] * (moved - v))})
+    return out
+
+
+def _costs_text(costs, rms: float, frac: float) -> str:
+    import numpy as np
+
+    if not costs:
+        return ""
+    mse = rms**2
+    lines = ["", f"What each pushed bound costs, linearised: the bound moved {frac:g} of its "
+             "interval outward (the mean squared residual's one-sided slope times the move; "
+             "not a rollout past the bound)", "",
+             "| parameter | on its bound | moved to | d(MSE) (deg^2) | RMS (deg) |",
+             "|---|---|---|---|---|"]
+    for c in costs:
+        lines.append(f"| {c['name']} | {c['value']:.4g} | {c['moved']:.4g} | {c['d_mse']:+.3g} "
+                     f"| {np.sqrt(max(mse + c['d_mse'], 0.0)):.3f} |")
+    tot = sum(c["d_mse"] for c in costs)
+    lines.append(f"| all together | | | {tot:+.3g} | {np.sqrt(max(mse + tot, 0.0)):.3f} |")
+    return "\n".join(lines) + "\n"
+
+
 def _plot(bc, names, path: Path) -> None:
     import matplotlib
 
@@ -180,7 +218,9 @@ def main(argv=None) -> int:
         f"- {bc.rollouts} parameter sets x {len(prepared)} runs in one batch, "
         f"{'float32' if a.float32 else 'float64'}, {wall:.0f} s wall on "
         f"{jax.devices()[0].device_kind} ({os.cpu_count()} host cores)\n\n")
-    (out / "uncertainty.md").write_text(head + _table(spec, bc, names) + "\n")
+    costs = bound_costs(spec, bc)
+    (out / "uncertainty.md").write_text(head + _table(spec, bc, names) + "\n"
+                                        + _costs_text(costs, bc.rms, 0.1))
     rec = {
         "command": sys.argv, "fit": _shown(fit_path), "params": a.params, "model": a.model,
         "trials": [p.name for p in paths], "h": a.h, "bound_tol": a.bound_tol,
@@ -192,7 +232,7 @@ def main(argv=None) -> int:
         "slope": bc.slope.tolist(), "pushes": bc.pushes.tolist(),
         "corr": [[None if not np.isfinite(x) else float(x) for x in row] for row in bc.corr],
         "rms_deg": bc.rms, "rho": bc.rho, "n_points": bc.n_points, "n_eff": bc.n_eff,
-        "eigvals": bc.eigvals.tolist(), "rollouts": bc.rollouts,
+        "eigvals": bc.eigvals.tolist(), "rollouts": bc.rollouts, "bound_costs": costs,
     }
     (out / "uncertainty.json").write_text(json.dumps(rec, indent=1) + "\n")
     if inside:
