@@ -131,7 +131,7 @@ def _costs_text(costs, rms: float, frac: float) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _plot(bc, names, path: Path) -> None:
+def _plot(bc, names, path: Path, label: str) -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -149,7 +149,7 @@ def _plot(bc, names, path: Path) -> None:
         for b in range(len(inside)):
             ax.text(b, a, f"{c[a, b]:.2f}", ha="center", va="center", fontsize=6)
     fig.colorbar(im, ax=ax, shrink=0.8, label="correlation")
-    ax.set_title("fitted_params(): correlations of the parameters inside their bounds\n"
+    ax.set_title(f"{label}: correlations of the parameters inside their bounds\n"
                  "(Gauss-Newton, NBDL 8 g / 12 g fitted runs)", fontsize=9)
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -202,8 +202,9 @@ def main(argv=None) -> int:
     inside = int(np.sum(bc.at_bound == 0))
     cond = float(bc.eigvals.max() / bc.eigvals.min()) if inside and bc.eigvals.min() > 0 else \
         float("inf")
+    label = "`fitted_params()` (the NBDL fit)" if a.params == "fitted" else f"`{a.params}`"
     head = (
-        f"# Standard errors of `fitted_params()` (the NBDL fit), parameters on a bound held\n\n"
+        f"# Standard errors of {label}, parameters on a bound held\n\n"
         f"`{' '.join(['python', 'experiments/nbdl_fit/fitted_uncertainty.py', *sys.argv[1:]])}`"
         f"\n\n- point: {'fitted_params()' if a.params == 'fitted' else a.params} on model "
         f"`{a.model}`; residuals: head pitch of the {len(prepared)} fitted NBDL runs "
@@ -236,7 +237,7 @@ def main(argv=None) -> int:
     }
     (out / "uncertainty.json").write_text(json.dumps(rec, indent=1) + "\n")
     if inside:
-        _plot(bc, names, out / "correlation.png")
+        _plot(bc, names, out / "correlation.png", label.replace("`", ""))
     print((out / "uncertainty.md").read_text())
     return 0
 
