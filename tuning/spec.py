@@ -132,6 +132,19 @@ def _logit(u):
     return jnp.log(u) - jnp.log1p(-u)
 
 
+def _to_unit(xp, v, a, b, log, floor):
+    """Values -> their place ``u`` in the mapped range [a, b] (of ``log v`` where ``log``,
+    ``v`` floored at ``floor`` there), with ``xp`` numpy or jax.numpy."""
+    w = xp.where(log, xp.log(xp.where(log, xp.maximum(v, floor), 1.0)), v)
+    return (w - a) / (b - a)
+
+
+def _from_unit(xp, u, a, b, log):
+    """The inverse of :func:`_to_unit`."""
+    w = a + (b - a) * u
+    return xp.where(log, xp.exp(xp.where(log, w, 0.0)), w)
+
+
 @dataclass(frozen=True, eq=False)
 class ParamSpec:
     """Free entries (vector names expanded, one per scalar) and the base parameters.
@@ -226,11 +239,8 @@ class ParamSpec:
         return self.from_values(self._map(z))
 
     def _map(self, z):
-        u = jax.nn.sigmoid(z)
         a, b = jnp.asarray(self._a, z.dtype), jnp.asarray(self._b, z.dtype)
-        v = a + (b - a) * u
-        log = jnp.asarray(self._log)
-        return jnp.where(log, jnp.exp(jnp.where(log, v, 0.0)), v)
+        return _from_unit(jnp, jax.nn.sigmoid(z), a, b, jnp.asarray(self._log))
 
     def from_params(self, p: RiderParams, margin: float = ROUND_TRIP_MARGIN) -> jax.Array:
         """The inverse of ``to_params``: z (..., dim). Values are clipped to at least ``margin``
@@ -241,21 +251,17 @@ class ParamSpec:
         v = jnp.asarray(v, float)
         log = jnp.asarray(self._log)
         a, b = jnp.asarray(self._a, v.dtype), jnp.asarray(self._b, v.dtype)
-        w = jnp.where(log, jnp.log(jnp.where(log, jnp.maximum(v, self._lo), 1.0)), v)
-        u = jnp.clip((w - a) / (b - a), margin, 1.0 - margin)
+        u = jnp.clip(_to_unit(jnp, v, a, b, log, self._lo), margin, 1.0 - margin)
         return _logit(u)
 
     def unit_of_values(self, v) -> np.ndarray:
         """Values (..., dim) -> their place in the mapped range, ``u`` in [0, 1] at the
         bounds (``(v - lo) / (hi - lo)``, or of ``log v`` for log entries; numpy, no clip)."""
-        v = np.asarray(v, np.float64)
-        w = np.where(self._log, np.log(np.where(self._log, np.maximum(v, 1e-300), 1.0)), v)
-        return (w - self._a) / (self._b - self._a)
+        return _to_unit(np, np.asarray(v, np.float64), self._a, self._b, self._log, 1e-300)
 
     def values_of_unit(self, u) -> np.ndarray:
         """The inverse of :meth:`unit_of_values` (numpy)."""
-        w = self._a + (self._b - self._a) * np.asarray(u, np.float64)
-        return np.where(self._log, np.exp(np.where(self._log, w, 0.0)), w)
+        return _from_unit(np, np.asarray(u, np.float64), self._a, self._b, self._log)
 
     def init_values(self) -> np.ndarray:
         """Inits in parameter units (``init`` or the base value), before the margin clip."""
